@@ -1,0 +1,108 @@
+"""The ``rgd`` command line: a thin typer layer over ``run_<verb>(cfg)`` functions.
+
+Each command builds a typed config (option help comes from the config's field descriptions)
+and calls the function that tests call directly. Heavy imports happen inside commands so
+``rgd --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Annotated
+
+import typer
+
+from sim.config import G1SimConfig, SimRunConfig
+
+app = typer.Typer(
+    name="rgd",
+    help="Language-driven whole-body control for the Unitree G1 (sim, daemon, training).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode="markdown",
+)
+
+
+@app.callback()
+def _root() -> None:
+    """rgd: text -> motion latent -> diffusion student -> G1 joint targets, over LCM."""
+
+
+_S = G1SimConfig.help
+_R = SimRunConfig.help
+
+
+def _fail(msg: str, code: int = 2) -> None:
+    typer.echo(f"rgd: {msg}", err=True)
+    raise typer.Exit(code)
+
+
+@app.command("sim")
+def sim_cmd(
+    lcm_url: Annotated[str, typer.Option(help=_R("lcm_url"))] = SimRunConfig().lcm_url,
+    unpaced: Annotated[
+        bool, typer.Option("--unpaced", help="Run as fast as possible (no real-time pacing).")
+    ] = False,
+    duration: Annotated[float | None, typer.Option(help=_R("duration_s"))] = None,
+    latency_ms: Annotated[str, typer.Option(help=_S("latency_ms"))] = "18:30",
+    drop: Annotated[float, typer.Option(help=_S("drop_prob"))] = 0.0,
+    seed: Annotated[int, typer.Option(help=_S("seed"))] = 0,
+    start: Annotated[str, typer.Option(help=_S("start"))] = "stand",
+    motor_timeout: Annotated[float, typer.Option(help=_S("motor_timeout_s"))] = 0.1,
+    robot_xml: Annotated[str | None, typer.Option(help=_S("robot_xml"))] = None,
+    truth_hz: Annotated[float, typer.Option(help=_R("truth_hz"))] = 50.0,
+    viewer: Annotated[bool, typer.Option("--viewer", help=_R("viewer"))] = False,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print a JSON summary on stdout at exit.")
+    ] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No live status line.")] = False,
+) -> None:
+    """Run the simulated G1 low-level controller (500 Hz MuJoCo, LCM, 18-30 ms latency)."""
+    from pydantic import ValidationError
+
+    try:
+        cfg = SimRunConfig(
+            sim=G1SimConfig(
+                latency_ms=latency_ms,
+                drop_prob=drop,
+                seed=seed,
+                start=start,
+                motor_timeout_s=motor_timeout,
+                robot_xml=robot_xml,
+            ),
+            lcm_url=lcm_url,
+            paced=not unpaced,
+            duration_s=duration,
+            truth_hz=truth_hz,
+            viewer=viewer,
+            status_line=not quiet,
+        )
+    except (ValidationError, ValueError) as e:
+        _fail(f"invalid sim options: {e}")
+    from sim.lcm_bridge import run_sim
+
+    summary = run_sim(cfg)
+    if json_out:
+        typer.echo(json.dumps(summary))
+    else:
+        typer.echo(
+            f"rgd sim: {summary['sim_time_s']:.2f} s simulated in {summary['wall_time_s']:.2f} s "
+            f"(rtf {summary['rtf']}), state {summary['state_rate_hz']} Hz, pelvis min "
+            f"{summary['pelvis_height_min']:.3f} m, fell={summary['fell']}, commands "
+            f"{summary['commands']['applied']} applied / {summary['commands']['rejected']} "
+            "rejected",
+            err=True,
+        )
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

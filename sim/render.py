@@ -1,0 +1,91 @@
+"""Offscreen rendering of the G1 to PNG and MP4 (``MUJOCO_GL=egl`` on a headless machine).
+
+Headless Linux needs Debian's ``libegl1 libgl1`` (Mesa); the EGL backend is selected here
+when no GL backend was chosen, before MuJoCo creates a context.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+
+
+class Renderer:
+    """Renders a model/data pair from the tracking camera (or a free camera)."""
+
+    def __init__(
+        self, model: mujoco.MjModel, width: int = 640, height: int = 480, camera: str = "track"
+    ):
+        try:
+            self._r = mujoco.Renderer(model, height=height, width=width)
+        except Exception as e:  # no GL context: say what to install
+            raise RuntimeError(
+                f"offscreen rendering unavailable ({e}); on Debian/Ubuntu install "
+                "libegl1 libgl1 and set MUJOCO_GL=egl"
+            ) from None
+        self.camera = (
+            camera if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) >= 0 else -1
+        )
+
+    def frame(self, data: mujoco.MjData) -> np.ndarray:
+        self._r.update_scene(data, camera=self.camera)
+        return self._r.render().copy()
+
+    def close(self) -> None:
+        self._r.close()
+
+    def __enter__(self) -> Renderer:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def write_png(path: str | Path, image: np.ndarray) -> Path:
+    import imageio.v3 as iio
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(p, image)
+    return p
+
+
+class VideoWriter:
+    """H.264 MP4 via imageio-ffmpeg (its ffmpeg binary ships in the wheel)."""
+
+    def __init__(self, path: str | Path, fps: float = 30.0):
+        import imageio.v2 as iio
+
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._w = iio.get_writer(
+            self.path,
+            fps=fps,
+            codec="libx264",
+            quality=7,
+            macro_block_size=8,
+            ffmpeg_log_level="error",
+            pixelformat="yuv420p",
+        )
+        self.frames = 0
+
+    def add(self, image: np.ndarray) -> None:
+        self._w.append_data(image)
+        self.frames += 1
+
+    def close(self) -> Path:
+        self._w.close()
+        return self.path
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
