@@ -1,42 +1,17 @@
-"""The ``rgd`` command line: a thin typer layer over ``run_<verb>(cfg)`` functions.
-
-Each command builds a typed config (option help comes from the config's field descriptions)
-and calls the function that tests call directly. Heavy imports happen inside commands so
-``rgd --help`` stays fast.
-"""
+"""``rgd sim``: the emulated G1 low level over LCM (option help from ``SimRunConfig``)."""
 
 from __future__ import annotations
 
 import json
-import sys
 from typing import Annotated
 
 import typer
 
+from rgd.cli.app import app, fail
 from sim.config import G1SimConfig, SimRunConfig
-
-app = typer.Typer(
-    name="rgd",
-    help="Language-driven whole-body control for the Unitree G1 (sim, daemon, training).",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode="markdown",
-)
-
-
-@app.callback()
-def _root() -> None:
-    """rgd: text -> motion latent -> diffusion student -> G1 joint targets, over LCM."""
-
 
 _S = G1SimConfig.help
 _R = SimRunConfig.help
-
-
-def _fail(msg: str, code: int = 2) -> None:
-    typer.echo(f"rgd: {msg}", err=True)
-    raise typer.Exit(code)
 
 
 @app.command("sim")
@@ -80,7 +55,7 @@ def sim_cmd(
             status_line=not quiet,
         )
     except (ValidationError, ValueError) as e:
-        _fail(f"invalid sim options: {e}")
+        fail(f"invalid sim options: {e}")
     from sim.lcm_bridge import run_sim
 
     summary = run_sim(cfg)
@@ -95,14 +70,3 @@ def sim_cmd(
             "rejected",
             err=True,
         )
-
-
-def main() -> None:
-    try:
-        app()
-    except KeyboardInterrupt:
-        sys.exit(130)
-
-
-if __name__ == "__main__":
-    main()

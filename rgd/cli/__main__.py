@@ -1,0 +1,3 @@
+from rgd.cli import main
+
+main()
