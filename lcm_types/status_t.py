@@ -10,11 +10,11 @@ import struct
 class status_t(object):
     """ Daemon status at 10 Hz (rgd serve -> rgd status). """
 
-    __slots__ = ["utime", "seq", "state", "state_name", "prompt_id", "prompt_text", "loop_rate_hz", "jitter_p99_ms", "deadline_misses", "ticks", "state_age_ms", "inference_ms", "fault_reason", "artifact", "logging", "source_id"]
+    __slots__ = ["utime", "seq", "state", "state_name", "prompt_id", "prompt_text", "loop_rate_hz", "jitter_p99_ms", "deadline_misses", "ticks", "state_age_ms", "inference_ms", "fault_reason", "artifact", "logging", "source_id", "last_transition", "transitions", "generator", "prompts_accepted", "prompts_rejected"]
 
-    __typenames__ = ["int64_t", "int64_t", "int8_t", "string", "string", "string", "double", "double", "int64_t", "int64_t", "double", "double", "string", "string", "string", "int64_t"]
+    __typenames__ = ["int64_t", "int64_t", "int8_t", "string", "string", "string", "double", "double", "int64_t", "int64_t", "double", "double", "string", "string", "string", "int64_t", "string", "int64_t", "string", "int64_t", "int64_t"]
 
-    __dimensions__ = [None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None]
+    __dimensions__ = [None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None, None]
 
     WAIT_STATE = 0
     STAND = 1
@@ -71,6 +71,32 @@ class status_t(object):
         LCM Type: int64_t
         """
 
+        self.last_transition = ""
+        """
+        latest state transition with its reason, e.g. "IDLE->DAMP: fall (tilt 1.20 rad)"
+        LCM Type: string
+        """
+
+        self.transitions = 0
+        """
+        state transitions so far (a status is also published at every transition)
+        LCM Type: int64_t
+        """
+
+        self.generator = ""
+        """
+        generator worker: "ready", "loading", "generating" or why it is unavailable
+        LCM Type: string
+        """
+
+        self.prompts_accepted = 0
+        """
+        prompts accepted / rejected so far
+        LCM Type: int64_t
+        """
+
+        self.prompts_rejected = 0
+        """ LCM Type: int64_t """
 
     def encode(self):
         buf = BytesIO()
@@ -106,6 +132,16 @@ class status_t(object):
         buf.write(__logging_encoded)
         buf.write(b"\0")
         buf.write(struct.pack(">q", self.source_id))
+        __last_transition_encoded = self.last_transition.encode('utf-8')
+        buf.write(struct.pack('>I', len(__last_transition_encoded)+1))
+        buf.write(__last_transition_encoded)
+        buf.write(b"\0")
+        buf.write(struct.pack(">q", self.transitions))
+        __generator_encoded = self.generator.encode('utf-8')
+        buf.write(struct.pack('>I', len(__generator_encoded)+1))
+        buf.write(__generator_encoded)
+        buf.write(b"\0")
+        buf.write(struct.pack(">qq", self.prompts_accepted, self.prompts_rejected))
 
     @staticmethod
     def decode(data: bytes):
@@ -135,12 +171,18 @@ class status_t(object):
         __logging_len = struct.unpack('>I', buf.read(4))[0]
         self.logging = buf.read(__logging_len)[:-1].decode('utf-8', 'replace')
         self.source_id = struct.unpack(">q", buf.read(8))[0]
+        __last_transition_len = struct.unpack('>I', buf.read(4))[0]
+        self.last_transition = buf.read(__last_transition_len)[:-1].decode('utf-8', 'replace')
+        self.transitions = struct.unpack(">q", buf.read(8))[0]
+        __generator_len = struct.unpack('>I', buf.read(4))[0]
+        self.generator = buf.read(__generator_len)[:-1].decode('utf-8', 'replace')
+        self.prompts_accepted, self.prompts_rejected = struct.unpack(">qq", buf.read(16))
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if status_t in parents: return 0
-        tmphash = (0x3b96b727ae8ad89) & 0xffffffffffffffff
+        tmphash = (0xb73b13a8f8352e87) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

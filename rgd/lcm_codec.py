@@ -6,7 +6,6 @@ message; a test round-trips each pair.
 
 from __future__ import annotations
 
-import dataclasses
 from functools import cache
 from typing import TypeVar
 
@@ -57,12 +56,12 @@ def to_msg(obj) -> object:
 def from_msg(msg, cls: type[D]) -> D:
     """LCM message -> dataclass ``cls``; list fields become float64 (or bool) arrays."""
     kw = {}
-    for f in dataclasses.fields(cls):
-        value = getattr(msg, f.name)
+    for name in type(msg).__slots__:
+        value = getattr(msg, name)
         if isinstance(value, (list, tuple)):
             arr = np.asarray(value)
             value = arr.astype(bool) if arr.dtype == bool else arr.astype(np.float64)
-        kw[f.name] = value
+        kw[name] = value
     return cls(**kw)
 
 

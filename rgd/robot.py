@@ -119,6 +119,8 @@ class LowState:
     last_reject: int = Reject.NONE
     cmd_applied_seq: int = -1
     cmd_applied_utime: int = 0
+    # not on the wire: when the receiver got this sample, on the receiver's clock (s)
+    rx_time: float = float("nan")
 
 
 @dataclass

@@ -61,6 +61,11 @@ class G1SimConfig(RgdConfig):
         5.0, ge=0.0, description="Foot counts as in contact above this force [N]."
     )
     floor_friction: float = Field(1.0, gt=0.0, le=5.0, description="Floor friction coefficient.")
+    gantry: bool = Field(
+        False,
+        description="Hang the pelvis from a virtual gantry (spring-damper to the home pose), "
+        "as when testing an untrained controller on a real robot.",
+    )
     robot_xml: str | None = Field(
         None, description="Use this G1 MJCF instead of the built model (joints mapped by name)."
     )

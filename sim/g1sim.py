@@ -120,6 +120,7 @@ class G1Sim:
             if pen > 0:
                 d.qpos[2] += pen
                 mujoco.mj_forward(m, d)
+        self._gantry_anchor = self.data.qpos[0:3].copy()
         self.tick = 0
         self.link = LinkStats()
         self._queue: list[tuple[float, int, float, LowCmd]] = []
@@ -260,8 +261,27 @@ class G1Sim:
             _, dv = self._pushes.pop(0)
             self.data.qvel[0 : len(dv)] += dv
         for _ in range(self.cfg.substeps):
+            if self.cfg.gantry:
+                self._gantry_wrench()
             mujoco.mj_step(self.model, self.data)
         self.tick += 1
+
+    # gantry: a stiff spring-damper between the pelvis and its pose when the gantry was set
+    GANTRY_K = (6000.0, 800.0)  # N/m, N*s/m
+    GANTRY_KR = (600.0, 60.0)  # N*m/rad, N*m*s/rad
+
+    def _gantry_wrench(self) -> None:
+        d, b = self.data, self.idx.root_body_id
+        k, c = self.GANTRY_K
+        kr, cr = self.GANTRY_KR
+        force = k * (self._gantry_anchor - d.qpos[0:3]) - c * d.qvel[0:3]
+        w, x, y, z = d.qpos[3:7]
+        up = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
+        axis = np.cross(up, [0.0, 0.0, 1.0])  # rotate body-up back to world-up (roll/pitch)
+        ang_vel_world = d.xmat[b].reshape(3, 3) @ d.qvel[3:6]
+        torque = kr * axis - cr * np.array([ang_vel_world[0], ang_vel_world[1], 0.0])
+        d.xfrc_applied[b, 0:3] = force
+        d.xfrc_applied[b, 3:6] = torque
 
     def run(self, seconds: float) -> None:
         for _ in range(round(seconds * self.cfg.lowlevel_hz)):
@@ -311,6 +331,7 @@ class G1Sim:
             last_reject=int(self.link.last_reject),
             cmd_applied_seq=applied.seq if applied else -1,
             cmd_applied_utime=int(applied.applied_at * 1e6) if applied else 0,
+            rx_time=self.time,
         )
 
     def foot_forces(self) -> np.ndarray:

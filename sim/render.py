@@ -1,20 +1,15 @@
 """Offscreen rendering of the G1 to PNG and MP4 (``MUJOCO_GL=egl`` on a headless machine).
 
-Headless Linux needs Debian's ``libegl1 libgl1`` (Mesa); the EGL backend is selected here
-when no GL backend was chosen, before MuJoCo creates a context.
+Headless Linux needs Debian's ``libegl1 libgl1`` (Mesa); ``sim/__init__`` selects the EGL
+backend when there is no display, before MuJoCo is first imported.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
+import mujoco
 import numpy as np
-
-if not os.environ.get("DISPLAY"):
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
-import mujoco  # noqa: E402
 
 
 class Renderer:

@@ -322,3 +322,18 @@ def test_randomization_hooks():
     sim.push([0.5, 0.0])
     sim.step()
     assert sim.data.qvel[0] - v0 > 0.3
+
+
+def test_gantry_holds_robot_under_random_commands():
+    """An untrained controller on the gantry: limbs move, the body stays up."""
+    rng = np.random.default_rng(0)
+    for gantry, stays_up in ((False, False), (True, True)):
+        sim = make(gantry=gantry, latency_ms=(0.0, 0.0))
+        tilts = []
+        for i in range(1500):
+            if i % 10 == 0:
+                q = np.clip(G1.home_q + 0.25 * rng.normal(0, 1, 23), G1.q_lower, G1.q_upper)
+                sim.send(LowCmd.position(q, seq=i + 1))
+            sim.step()
+            tilts.append(sim.tilt())
+        assert (max(tilts) < 0.2) == stays_up

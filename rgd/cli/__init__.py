@@ -1,8 +1,10 @@
 """The ``rgd`` command line: a thin typer layer over ``run_<verb>(cfg)`` functions.
 
-Every module in this package registers its commands on ``rgd.cli.app.app``; they are
-discovered here, so adding a command family is adding a module. Command modules keep heavy
-imports (torch, mujoco) inside the command functions so ``rgd --help`` stays fast.
+Every module in this package registers its commands on ``rgd.cli.app.app``. ``main`` imports
+only the module that provides the command being run (``ONLY``), so the robot-side commands
+(``rgd serve``, ``rgd sim``, the clients) never import training code; ``rgd --help`` and
+anything not listed imports every module. Command modules keep heavy imports (torch, mujoco)
+inside the command functions so the CLI starts fast.
 """
 
 from __future__ import annotations
@@ -13,16 +15,41 @@ import sys
 
 from rgd.cli.app import app
 
-for _m in sorted(pkgutil.iter_modules(__path__), key=lambda m: m.name):
-    if _m.name not in ("app", "__main__"):
-        importlib.import_module(f"{__name__}.{_m.name}")
+# command -> the module that provides it (robot-side commands must stay free of train/)
+ONLY = {
+    "sim": "sim",
+    "serve": "serve",
+    "prompt": "serve",
+    "status": "serve",
+    "estop": "serve",
+    "reset": "serve",
+    "stop": "serve",
+    "demo": "tools",
+    "latency": "tools",
+    "replay": "tools",
+}
+
+
+def command_modules() -> list[str]:
+    return sorted(
+        m.name for m in pkgutil.iter_modules(__path__) if m.name not in ("app", "__main__")
+    )
+
+
+def load_commands(argv: list[str] | None = None) -> None:
+    """Register the commands needed for ``argv`` (all of them when in doubt)."""
+    args = [a for a in (argv if argv is not None else sys.argv[1:]) if not a.startswith("-")]
+    wanted = [ONLY[args[0]]] if args and args[0] in ONLY else command_modules()
+    for name in wanted:
+        importlib.import_module(f"{__name__}.{name}")
 
 
 def main() -> None:
+    load_commands()
     try:
         app()
     except KeyboardInterrupt:
         sys.exit(130)
 
 
-__all__ = ["app", "main"]
+__all__ = ["app", "load_commands", "main"]

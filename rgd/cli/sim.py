@@ -28,6 +28,7 @@ def sim_cmd(
     motor_timeout: Annotated[float, typer.Option(help=_S("motor_timeout_s"))] = 0.1,
     robot_xml: Annotated[str | None, typer.Option(help=_S("robot_xml"))] = None,
     truth_hz: Annotated[float, typer.Option(help=_R("truth_hz"))] = 50.0,
+    gantry: Annotated[bool, typer.Option("--gantry", help=_S("gantry"))] = False,
     viewer: Annotated[bool, typer.Option("--viewer", help=_R("viewer"))] = False,
     json_out: Annotated[
         bool, typer.Option("--json", help="Print a JSON summary on stdout at exit.")
@@ -46,6 +47,7 @@ def sim_cmd(
                 start=start,
                 motor_timeout_s=motor_timeout,
                 robot_xml=robot_xml,
+                gantry=gantry,
             ),
             lcm_url=lcm_url,
             paced=not unpaced,

@@ -1,0 +1,111 @@
+"""``rgd demo``, ``rgd latency`` and ``rgd replay``."""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated
+
+import typer
+
+from rgd.cli.app import app, fail
+from rgd.protocol import DEFAULT_LCM_URL
+
+UrlOpt = Annotated[str, typer.Option("--lcm-url", help="LCM URL (UDP multicast).")]
+ArtOpt = Annotated[str, typer.Option(help="Artifact directory.")]
+
+
+@app.command("demo")
+def demo_cmd(
+    prompt: Annotated[str, typer.Argument(help="What the robot should do.")],
+    out: Annotated[str, typer.Option(help="MP4 to write.")] = "run.mp4",
+    artifacts: ArtOpt = "artifacts/default",
+    duration: Annotated[float | None, typer.Option(help="Motion length [s].")] = None,
+    log_dir: Annotated[str | None, typer.Option(help="Keep the session log here.")] = None,
+    lcm_url: UrlOpt = DEFAULT_LCM_URL,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Start sim + daemon, run one prompt, write an MP4 of it and print a summary."""
+    from rgd.daemon.demo import DemoConfig, format_demo, run_demo
+
+    cfg = DemoConfig(
+        prompt=prompt,
+        out=out,
+        artifacts=artifacts,
+        duration_s=duration,
+        log_dir=log_dir,
+        lcm_url=lcm_url,
+    )
+    try:
+        res = run_demo(cfg, echo=lambda m: typer.echo(m, err=True))
+    except (RuntimeError, TimeoutError) as e:
+        fail(f"demo failed: {e}", code=1)
+    typer.echo(json.dumps(res) if json_out else format_demo(res))
+
+
+@app.command("latency")
+def latency_cmd(
+    duration: Annotated[float, typer.Option(help="Seconds with the daemon, half idle.")] = 20.0,
+    json_path: Annotated[
+        str | None, typer.Option("--json", help="Write figures to this JSON.")
+    ] = None,
+    plot: Annotated[str | None, typer.Option(help="Write histograms to this PNG.")] = None,
+    artifacts: ArtOpt = "artifacts/default",
+    student_iters: Annotated[int, typer.Option(help="Student calls per DDIM setting.")] = 2000,
+    log_dir: Annotated[str | None, typer.Option(help="Keep the session here.")] = None,
+    lcm_url: UrlOpt = DEFAULT_LCM_URL,
+) -> None:
+    """Measure student inference, LCM latency, loop jitter, prompt -> action, state -> applied."""
+    import tempfile
+
+    from rgd.daemon.latency import (
+        LatencyConfig,
+        format_table,
+        plot_latency,
+        run_latency,
+        write_json,
+    )
+
+    tmp = None if log_dir else tempfile.TemporaryDirectory(prefix="rgd-latency-")
+    cfg = LatencyConfig(
+        artifacts=artifacts,
+        duration_s=duration,
+        student_iters=student_iters,
+        lcm_url=lcm_url,
+        log_dir=log_dir or tmp.name,
+    )
+    try:
+        res = run_latency(cfg, echo=lambda m: typer.echo(m, err=True))
+    except (RuntimeError, TimeoutError) as e:
+        fail(f"latency run failed: {e}", code=1)
+    typer.echo(format_table(res))
+    if json_path:
+        write_json(res, json_path)
+    if plot:
+        plot_latency(res, res["session"], plot)
+
+
+@app.command("replay")
+def replay_cmd(
+    log: Annotated[str, typer.Argument(help="An LCM event log written by rgd serve.")],
+    plot: Annotated[str | None, typer.Option(help="Write a plot (PNG).")] = None,
+    video: Annotated[str | None, typer.Option(help="Render the recorded robot to MP4.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Summarize a session log: states, faults, command jitter, latency; plot or render it."""
+    from rgd.daemon.replay import plot as plot_session
+    from rgd.daemon.replay import read_log, render_video, summarize
+
+    try:
+        s = read_log(log)
+    except (OSError, ValueError) as e:
+        fail(f"cannot read {log}: {e}")
+    res = summarize(s)
+    if json_out:
+        typer.echo(json.dumps(res, default=dict))
+    else:
+        for k, v in res.items():
+            typer.echo(f"{k:22s} {v}")
+    if plot:
+        plot_session(s, plot)
+    if video:
+        render_video(s, video)

@@ -1,0 +1,396 @@
+"""The control core: state machine, observation, student inference and command shaping.
+
+``Controller.tick(now)`` does one control step against any ``rgd.robot.Robot`` (the LCM link
+in ``rgd serve``, or ``G1Sim`` in-process for evaluation); pacing, LCM and the generator
+worker live in ``rgd.daemon.server``. States (values match ``status_t``)::
+
+    WAIT_STATE -> STAND (ramp from the measured pose to home) -> IDLE (idle latent)
+    IDLE <-> EXECUTE (a prompt's latents, token chosen by elapsed time)
+    any -> DAMP (fault or e-stop; latched until reset, which goes through STAND)
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Protocol
+
+import numpy as np
+
+from policies.observation import (
+    ACTION_DIM,
+    HISTORY_DIM,
+    LATENT_DIM,
+    TOKEN_HZ,
+    History,
+    heading,
+    proprio,
+)
+from rgd.daemon.config import ServeConfig
+from rgd.daemon.prompts import Prompt
+from rgd.daemon.safety import StateMonitor, shape_q_des
+from rgd.robot import CommandLimits, LowCmd, LowState, MotorMode, Reject, Robot, check_command
+from sim.g1_facts import G1, G1Facts
+
+IDLE_ID = "__idle__"
+
+
+class Mode(IntEnum):
+    WAIT_STATE = 0
+    STAND = 1
+    IDLE = 2
+    EXECUTE = 3
+    DAMP = 4
+
+
+class Student(Protocol):
+    def act(
+        self, history: np.ndarray, latent: np.ndarray, noise: np.ndarray | None = None
+    ) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    """What the control loop takes from an artifact manifest."""
+
+    kp: np.ndarray
+    kd: np.ndarray
+    home_q: np.ndarray
+    action_scale: float
+    token_hz: float = TOKEN_HZ
+    latent_dim: int = LATENT_DIM
+
+    @classmethod
+    def from_manifest(cls, m) -> ControlSpec:
+        return cls(
+            kp=np.asarray(m.kp, dtype=np.float64),
+            kd=np.asarray(m.kd, dtype=np.float64),
+            home_q=np.asarray(m.home_q, dtype=np.float64),
+            action_scale=float(m.action_scale),
+            token_hz=float(m.token_hz),
+            latent_dim=int(m.latent_dim),
+        )
+
+
+@dataclass
+class Motion:
+    """A latent token sequence being executed (tokens may still be streaming in)."""
+
+    prompt: Prompt | None
+    tokens: np.ndarray = field(default_factory=lambda: np.zeros((0, LATENT_DIM), np.float32))
+    done: bool = False
+    start: float | None = None
+    loop: bool = False
+    first_token_ms: float = -1.0
+    full_latent_ms: float = -1.0
+    underruns: int = 0
+
+    @property
+    def id(self) -> str:
+        return self.prompt.id if self.prompt else IDLE_ID
+
+    def add(self, chunk: np.ndarray) -> None:
+        self.tokens = np.concatenate([self.tokens, np.asarray(chunk, np.float32)], axis=0)
+
+    def index(self, elapsed: float, token_hz: float) -> int:
+        """The token covering ``elapsed`` seconds of motion (token i covers [i, i+1)/hz)."""
+        return int(math.floor(max(0.0, elapsed) * token_hz + 1e-9))
+
+    def token(self, elapsed: float, token_hz: float) -> np.ndarray:
+        i = self.index(elapsed, token_hz)
+        n = len(self.tokens)
+        if self.loop:
+            return self.tokens[i % n]
+        if i >= n:
+            if not self.done:
+                self.underruns += 1
+            i = n - 1
+        return self.tokens[i]
+
+    def finished(self, elapsed: float, token_hz: float) -> bool:
+        return self.done and not self.loop and elapsed >= len(self.tokens) / token_hz
+
+
+class Events(Protocol):
+    """Where the controller reports what happened (the server publishes these on LCM)."""
+
+    def transition(self, old: Mode, new: Mode, reason: str) -> None: ...
+
+    def prompt(self, kind: str, motion: Motion, reason: str, now: float) -> None: ...
+
+
+@dataclass
+class TickTiming:
+    read: float = 0.0
+    obs: float = 0.0
+    infer: float = 0.0
+    publish: float = 0.0
+
+
+class Controller:
+    """One control step per ``tick``; thread-unsafe by design (the loop thread owns it)."""
+
+    def __init__(
+        self,
+        student: Student,
+        spec: ControlSpec,
+        cfg: ServeConfig,
+        robot: Robot,
+        events: Events,
+        facts: G1Facts = G1,
+        link_fault: Callable[[float], str | None] | None = None,
+    ):
+        self.student, self.spec, self.cfg, self.robot = student, spec, cfg, robot
+        self.events, self.facts, self.link_fault = events, facts, link_fault
+        self.monitor = StateMonitor(cfg.safety, cfg.period, facts)
+        self.limits = CommandLimits.from_facts(facts)
+        self.history = History()
+        self.rng = np.random.default_rng(cfg.seed)
+        self.zero_noise = np.zeros(ACTION_DIM, np.float32)
+        self.mode = Mode.WAIT_STATE
+        self.fault_reason = ""
+        self.last_transition = ""
+        self.transitions = 0
+        self.seq = 0
+        self.idle = Motion(prompt=None, loop=True)
+        self.motion: Motion | None = None
+        self.pending: dict[str, Motion] = {}
+        self.timing = TickTiming()
+        self.last_state: LowState | None = None
+        self.now = 0.0
+        self._reset_motion_state()
+
+    def _reset_motion_state(self) -> None:
+        self.last_action = np.zeros(ACTION_DIM, np.float32)
+        self.last_q_des: np.ndarray | None = None
+        self.yaw_ref = 0.0
+        self.commanding_ticks = 0
+        self.history.reset()
+
+    # ------------------------------------------------------------------ transitions
+    def _go(self, new: Mode, reason: str) -> None:
+        old, self.mode = self.mode, new
+        self.transitions += 1
+        self.last_transition = f"{old.name}->{new.name}: {reason}"
+        self.events.transition(old, new, reason)
+
+    def fault(self, reason: str, st: LowState | None, now: float) -> None:
+        """Damping now, latched until ``reset``."""
+        if self.mode != Mode.DAMP:
+            self.fault_reason = reason
+            self._end_motion("preempted", f"fault: {reason}", now)
+            self._go(Mode.DAMP, reason)
+        self._send_damping(st)
+
+    def estop(self, source: str, now: float) -> None:
+        self.fault(f"e-stop ({source})" if source else "e-stop", self.last_state, now)
+
+    def reset(self, now: float) -> bool:
+        """Leave DAMP through the stand-up ramp (or wait for state if there is none)."""
+        if self.mode != Mode.DAMP:
+            return False
+        self.fault_reason = ""
+        self.monitor.reset()
+        self._reset_motion_state()
+        self._go(Mode.WAIT_STATE, "reset")
+        return True
+
+    def stop_motion(self, now: float) -> bool:
+        """End the current motion and return to idle."""
+        if self.mode != Mode.EXECUTE:
+            return False
+        self._end_motion("finished", "stopped by operator", now)
+        self._enter_idle(now, "motion stopped")
+        return True
+
+    def _end_motion(self, kind: str, reason: str, now: float) -> None:
+        if self.motion is not None:
+            self.events.prompt(kind, self.motion, reason, now)
+            self.pending.pop(self.motion.id, None)
+            self.motion = None
+
+    # ------------------------------------------------------------------ latents
+    def on_tokens(
+        self,
+        prompt: Prompt | None,
+        chunk: np.ndarray,
+        done: bool,
+        now: float,
+        first_token_ms: float = -1.0,
+        full_latent_ms: float = -1.0,
+    ) -> None:
+        """Generated tokens for the idle latent (``prompt=None``) or a prompt."""
+        if prompt is None:
+            m = self.idle
+        else:
+            m = self.pending.setdefault(prompt.id, Motion(prompt=prompt))
+        if len(chunk):
+            m.add(chunk)
+        if first_token_ms >= 0 and m.first_token_ms < 0:
+            m.first_token_ms = first_token_ms
+        if done:
+            m.done = True
+            m.full_latent_ms = full_latent_ms
+        if prompt is not None and m.start is None:
+            self._maybe_start(m, now)
+
+    def abandon(self, prompt: Prompt, reason: str, now: float) -> None:
+        """The generator dropped a prompt before it started (superseded or failed)."""
+        m = self.pending.get(prompt.id) or Motion(prompt=prompt)
+        if m is self.motion:
+            m.done = True  # run to the end of the tokens that exist
+            return
+        self.pending.pop(prompt.id, None)
+        self.events.prompt("preempted", m, reason, now)
+
+    def _maybe_start(self, m: Motion, now: float) -> None:
+        if len(m.tokens) == 0 or self.mode not in (Mode.IDLE, Mode.EXECUTE):
+            return
+        newest = max(self.pending.values(), key=lambda x: x.prompt.rx_time)
+        if m is not newest:
+            return
+        if self.motion is not None:
+            self._end_motion("preempted", f"preempted by prompt {m.id}", now)
+        for other in [p for p in self.pending.values() if p is not m and p.start is None]:
+            self.events.prompt("preempted", other, f"superseded by prompt {m.id}", now)
+            self.pending.pop(other.id)
+        m.start = now
+        self.motion = m
+        if self.last_state is not None:
+            self.yaw_ref = heading(self.last_state.imu_quat)
+        if self.mode != Mode.EXECUTE:
+            self._go(Mode.EXECUTE, f"prompt {m.id} started")
+        self.events.prompt("started", m, "", now)
+
+    # ------------------------------------------------------------------ the tick
+    def tick(self, now: float) -> None:
+        self.now = now
+        t0 = time.perf_counter()
+        st = self.robot.read_state()
+        self.timing.read = time.perf_counter() - t0
+        if st is not None:
+            self.last_state = st
+        if self.mode == Mode.DAMP:
+            self._send_damping(st)
+            return
+        stale = self.monitor.stale(st, now)
+        if stale:
+            if self.mode != Mode.WAIT_STATE:
+                self.fault(stale, st, now)
+            return
+        reason = self.monitor.check(st) or self._link_fault(now) or self._motor_fault(st)
+        if reason:
+            self.fault(reason, st, now)
+            return
+        if self.mode == Mode.WAIT_STATE:
+            self._enter_stand(st, now)
+        if self.mode == Mode.STAND:
+            self._stand(st, now)
+        else:
+            self._policy(st, now)
+
+    def _link_fault(self, now: float) -> str | None:
+        return self.link_fault(now) if self.link_fault else None
+
+    def _motor_fault(self, st: LowState) -> str | None:
+        grace = self.cfg.safety.motor_mode_grace_ticks
+        if self.commanding_ticks > grace and st.motor_mode == MotorMode.DAMPING:
+            return "robot motors in damping (our commands are not arriving)"
+        return None
+
+    # ------------------------------------------------------------------ STAND
+    def _enter_stand(self, st: LowState, now: float) -> None:
+        self.stand_q0 = st.q.copy()
+        err = float(np.max(np.abs(st.q - self.spec.home_q)))
+        self.stand_T = max(self.cfg.stand_min_s, err / self.cfg.stand_ramp_speed)
+        self.stand_t0 = now
+        self._go(Mode.STAND, f"ramp to home over {self.stand_T:.1f} s (max error {err:.2f} rad)")
+
+    def _stand(self, st: LowState, now: float) -> None:
+        s = min(1.0, (now - self.stand_t0) / self.stand_T)
+        w = s * s * (3.0 - 2.0 * s)  # smoothstep: zero velocity at both ends
+        q_des = self.stand_q0 + (self.spec.home_q - self.stand_q0) * w
+        self._send(st, q_des, self.facts.stand_kp, self.facts.stand_kd)
+        done = now - self.stand_t0 >= self.stand_T + self.cfg.stand_settle_s
+        if done and self.idle.done and len(self.idle.tokens):
+            self._enter_idle(now, "standing")
+
+    def _enter_idle(self, now: float, reason: str) -> None:
+        self.idle.start = now
+        self.motion = None
+        self.history.reset()
+        self.last_action = np.zeros(ACTION_DIM, np.float32)
+        if self.last_state is not None:
+            self.yaw_ref = heading(self.last_state.imu_quat)
+        self._go(Mode.IDLE, reason)
+        newest = [m for m in self.pending.values() if len(m.tokens) and m.start is None]
+        if newest:
+            self._maybe_start(max(newest, key=lambda x: x.prompt.rx_time), now)
+
+    # ------------------------------------------------------------------ IDLE / EXECUTE
+    def _policy(self, st: LowState, now: float) -> None:
+        t0 = time.perf_counter()
+        m = self.motion if self.mode == Mode.EXECUTE else self.idle
+        if self.mode == Mode.EXECUTE and m.finished(now - m.start, self.spec.token_hz):
+            self._end_motion("finished", "", now)
+            self._enter_idle(now, "motion finished")
+            m = self.idle
+        latent = m.token(now - m.start, self.spec.token_hz)
+        obs = proprio(
+            st.q, st.dq, self.last_action, st.imu_gyro, st.imu_quat, self.yaw_ref, self.spec.home_q
+        )
+        hist = self.history.push(obs)
+        noise = (
+            self.rng.standard_normal(ACTION_DIM).astype(np.float32)
+            if self.cfg.noise == "gaussian"
+            else self.zero_noise
+        )
+        t1 = time.perf_counter()
+        action = self.student.act(hist, latent, noise)
+        t2 = time.perf_counter()
+        self.timing.obs, self.timing.infer = t1 - t0, t2 - t1
+        if hist.shape != (HISTORY_DIM,) or not np.isfinite(action).all():
+            self.fault("nonfinite action from the student", st, now)
+            return
+        self.last_action = np.asarray(action, np.float32)
+        q_des = self.spec.home_q + self.spec.action_scale * self.last_action
+        self._send(st, q_des, self.spec.kp, self.spec.kd)
+
+    # ------------------------------------------------------------------ commands
+    def _send(self, st: LowState, q_des: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        q = shape_q_des(q_des, self.last_q_des, self.cfg.safety.max_dq_des_per_tick, self.facts)
+        self.seq += 1
+        cmd = LowCmd(
+            q=q,
+            kp=np.asarray(kp),
+            kd=np.asarray(kd),
+            seq=self.seq,
+            state_seq=st.seq,
+            utime=time.time_ns() // 1000,
+        )
+        why = check_command(cmd, self.limits)
+        if why != Reject.NONE:
+            self.fault(f"refusing to send an invalid command ({why.text})", st, self.now)
+            return
+        self.robot.send(cmd)
+        self.last_q_des = q
+        self.commanding_ticks += 1
+        self.timing.publish = time.perf_counter() - t0
+
+    def _send_damping(self, st: LowState | None) -> None:
+        self.seq += 1
+        cmd = LowCmd.damping(
+            self.facts, seq=self.seq, state_seq=st.seq if st else -1, utime=time.time_ns() // 1000
+        )
+        self.robot.send(cmd)
+        self.commanding_ticks = 0
+
+    def damping_burst(self, n: int, wait: Callable[[], None]) -> None:
+        """Send ``n`` damping commands, one per control period (every exit path)."""
+        for _ in range(n):
+            self._send_damping(self.last_state)
+            wait()

@@ -1,0 +1,89 @@
+"""``rgd demo "PROMPT"``: sim + daemon, one prompt, an MP4 of the run and a summary."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from pydantic import Field
+
+from rgd.config import RgdConfig
+from rgd.daemon.client import EVENT_NAMES
+from rgd.daemon.harness import DaemonProcess, wait_prompt_end
+from rgd.daemon.replay import read_log, render_video, summarize
+from rgd.protocol import DEFAULT_LCM_URL
+
+FALL_HEIGHT_M = 0.45
+
+
+class DemoConfig(RgdConfig):
+    """One prompt end to end, recorded."""
+
+    prompt: str = Field(description="What the robot should do.")
+    out: str = Field("run.mp4", description="MP4 to write.")
+    artifacts: str = Field("artifacts/default", description="Artifact directory.")
+    duration_s: float | None = Field(None, gt=0.0, le=30.0, description="Motion length [s].")
+    lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (UDP multicast).")
+    log_dir: str | None = Field(None, description="Keep the session log here.")
+    settle_s: float = Field(
+        1.0, ge=0.0, le=10.0, description="Keep recording after the motion [s]."
+    )
+    timeout_s: float = Field(120.0, gt=0.0, description="Give up after this long [s].")
+
+
+def run_demo(cfg: DemoConfig, echo=print) -> dict:
+    t0 = time.monotonic()
+    out_path = Path(cfg.out)
+    log_dir = cfg.log_dir or str(out_path.with_name(out_path.stem + "_session"))
+    with DaemonProcess(cfg.artifacts, cfg.lcm_url, log_dir) as d:
+        echo("starting rgd sim + rgd serve ...")
+        d.wait_state("IDLE", timeout=cfg.timeout_s)
+        echo(f"robot idle after {time.monotonic() - t0:.1f} s; prompt: {cfg.prompt!r}")
+        pid = d.client.send_prompt(cfg.prompt, cfg.duration_s)
+        events = wait_prompt_end(d.client, pid, cfg.timeout_s)
+        d.client.spin(cfg.settle_s)
+        rc = d.stop()
+        log = d.log_file()
+    session = read_log(log)
+    summary = summarize(session)
+    video = render_video(session, cfg.out)
+    kinds = [EVENT_NAMES.get(e.kind, "?") for e in events]
+    by_kind = {EVENT_NAMES.get(e.kind, "?"): e for e in events}
+    started = by_kind.get("started")
+    ended = by_kind.get("finished") or by_kind.get("preempted") or by_kind.get("rejected")
+    out = {
+        "prompt": cfg.prompt,
+        "events": kinds,
+        "prompt_to_first_action_ms": round(started.since_prompt_ms, 1) if started else None,
+        "first_token_ms": round(ended.first_token_ms, 1) if ended else None,
+        "full_latent_ms": round(ended.full_latent_ms, 1) if ended else None,
+        "motion_s": round(ended.motion_s, 2) if ended else None,
+        "end_reason": ended.reason if ended else "no end event",
+        "faults": summary["faults"],
+        "pelvis_height_min": summary.get("pelvis_height_min"),
+        "stayed_up": bool(
+            summary.get("pelvis_height_min", 0.0) > FALL_HEIGHT_M and not summary["faults"]
+        ),
+        "daemon_exit_code": rc,
+        "video": str(video),
+        "log": str(log),
+        "wall_s": round(time.monotonic() - t0, 1),
+    }
+    return out
+
+
+def format_demo(d: dict) -> str:
+    return "\n".join(
+        [
+            f"prompt            {d['prompt']!r}",
+            f"events            {' -> '.join(d['events']) or '-'}",
+            f"prompt -> motion  {d['prompt_to_first_action_ms']} ms "
+            f"(first token {d['first_token_ms']} ms, full latent {d['full_latent_ms']} ms)",
+            f"motion            {d['motion_s']} s "
+            + (f"({d['end_reason']})" if d["end_reason"] else ""),
+            f"stayed up         {d['stayed_up']} (pelvis min {d['pelvis_height_min']} m; faults: "
+            f"{'; '.join(d['faults']) or 'none'})",
+            f"video             {d['video']}",
+            f"session log       {d['log']}",
+        ]
+    )
