@@ -59,3 +59,15 @@ MIRROR: tuple[int, ...] = tuple(
     JOINT_NAMES.index(n.replace("left_", "#").replace("right_", "left_").replace("#", "right_"))
     for n in JOINT_NAMES
 )
+
+# Bone lengths (m) of HumanML3D's standard skeleton, per joint (to its parent; 0 for the root):
+# every HumanML3D motion is re-posed onto these, so they are read off any real clip (here
+# ``new_joints/012314.npy`` of the dataset; a test checks them against it).
+BONE_LENGTHS = np.array(
+    [
+        0.0, 0.103074, 0.109883, 0.131568, 0.393623, 0.390188, 0.143190, 0.432433, 0.425643,
+        0.057365, 0.143382, 0.149419, 0.219360, 0.137487, 0.143383, 0.103039, 0.131614,
+        0.122984, 0.256840, 0.263092, 0.266012, 0.269876,
+    ],
+    dtype=np.float64,
+)  # fmt: skip
