@@ -57,6 +57,15 @@ SCALES = np.concatenate([np.full(n, s) for _, n, s in PROPRIO_TERMS])
 
 assert PROPRIO_DIM == 75 and HISTORY_DIM == 750
 
+# Teacher-only inputs (DESIGN.md): privileged information, joint position difference to the
+# reference (23) + key-body position difference (12 x 3) + root linear velocity (3); and the
+# reference target, reference joint positions (23) + key-body positions (36) + root velocity
+# (3) + root angular velocity (3) + roll, pitch, yaw (3) + height (1). The explicit-reference
+# student baseline is conditioned on the reference target instead of the latent.
+PRIVILEGED_DIM = NUM_JOINTS + 12 * 3 + 3
+REFERENCE_DIM = NUM_JOINTS + 12 * 3 + 3 + 3 + 3 + 1
+assert PRIVILEGED_DIM == 62 and REFERENCE_DIM == 69
+
 
 def quat_to_rpy(q: np.ndarray) -> tuple[float, float, float]:
     """Roll, pitch, yaw (ZYX Euler, rad) of a w-x-y-z unit quaternion."""

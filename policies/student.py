@@ -1,0 +1,151 @@
+"""The deployable student: a diffusion denoiser over the 23 actions, and its baselines.
+
+``DiffusionStudent``: an MLP backbone (``depth`` x ``width``, the paper's 4 x 256) denoises a
+noisy action; the condition (the 750-value history and the 64-value latent, or the 69-value
+reference targets for the explicit baseline) and the diffusion step enter every layer by
+AdaLN, and the final layer sees the condition again. It predicts ``x0`` (the action) and is
+sampled with deterministic DDIM. Modulations are split into a condition part and a step part,
+``mod = A(silu(c)) + B(silu(e(t)))``, so at run time the condition part is computed once per
+control tick and the step part is a table (``policies.student_fast``).
+
+``MLPStudent``: the plain baseline, ``[history, latent] -> action``.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from policies.config import StudentConfig
+from policies.diffusion import alphas_cumprod, ddim_timesteps, ddim_x0_coefficients, q_sample
+from policies.layers import Normalizer, TimestepEmbedder, mlp, modulate
+
+
+class DiffusionStudent(nn.Module):
+    """x0-predicting AdaLN-MLP denoiser; ``sample`` runs DDIM with ``steps`` steps."""
+
+    def __init__(self, cfg: StudentConfig):
+        super().__init__()
+        self.cfg = cfg
+        w, c = cfg.width, cfg.cond_width
+        self.width, self.depth, self.action_dim = w, cfg.depth, cfg.action_dim
+        self.history_dim, self.cond_dim = cfg.history_dim, cfg.cond_dim
+        self.train_timesteps = cfg.train_timesteps
+        self.history_norm = Normalizer(cfg.history_dim)
+        self.cond_norm = Normalizer(cfg.cond_dim)
+        self.history_embed = nn.Linear(cfg.history_dim, c)
+        self.cond_embed = nn.Linear(cfg.cond_dim, c)
+        self.cond_mlp = nn.Sequential(nn.SiLU(), nn.Linear(c, c))
+        self.t_embed = TimestepEmbedder(c, cfg.freq_dim)
+        self.n_mod = (3 * cfg.depth + 2) * w
+        self.mod_c = nn.Linear(c, self.n_mod)
+        self.mod_t = nn.Linear(c, self.n_mod, bias=False)
+        self.x_in = nn.Linear(cfg.action_dim, w)
+        self.layers = nn.ModuleList([nn.Linear(w, w) for _ in range(cfg.depth)])
+        self.out = nn.Linear(w, cfg.action_dim)
+        self.out_c = nn.Linear(c, cfg.action_dim, bias=False)  # the final layer sees c
+        self.out_t = nn.Linear(c, cfg.action_dim, bias=False)
+        self.register_buffer("ac", alphas_cumprod(cfg.train_timesteps, cfg.noise_schedule))
+        for m in (self.mod_c, self.mod_t):
+            nn.init.zeros_(m.weight)
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+
+    def condition(self, history: Tensor, cond: Tensor) -> Tensor:
+        """Per-tick condition embedding ``c`` [B, cond_width] (before the SiLU)."""
+        h = self.history_embed(self.history_norm(history)) + self.cond_embed(self.cond_norm(cond))
+        return self.cond_mlp(h)
+
+    def denoise(self, x_t: Tensor, t: Tensor, c: Tensor) -> Tensor:
+        """x0 prediction [B, A] for noisy actions at integer steps ``t`` [B] and condition c."""
+        sc, st = F.silu(c), F.silu(self.t_embed(t.float()))
+        mods = self.mod_c(sc) + self.mod_t(st)
+        w = self.width
+        h = self.x_in(x_t)
+        o = 0
+        for lin in self.layers:
+            shift, scale, gate = (
+                mods[:, o : o + w],
+                mods[:, o + w : o + 2 * w],
+                mods[:, o + 2 * w : o + 3 * w],
+            )
+            y = F.layer_norm(h, (w,), eps=1e-6)
+            h = h + gate * F.silu(lin(modulate(y, shift, scale)))
+            o += 3 * w
+        y = modulate(
+            F.layer_norm(h, (w,), eps=1e-6), mods[:, o : o + w], mods[:, o + w : o + 2 * w]
+        )
+        return self.out(y) + self.out_c(sc) + self.out_t(st)
+
+    def forward(self, x_t: Tensor, t: Tensor, history: Tensor, cond: Tensor) -> Tensor:
+        return self.denoise(x_t, t, self.condition(history, cond))
+
+    def loss(
+        self,
+        action: Tensor,
+        history: Tensor,
+        cond: Tensor,
+        generator: torch.Generator | None = None,
+        weight: Tensor | None = None,
+    ) -> Tensor:
+        """DAgger regression on the x0 prediction: ``|| a - a_hat(x_t, t) ||^2``."""
+        b = action.shape[0]
+        t = torch.randint(0, self.train_timesteps, (b,), generator=generator).to(action.device)
+        noise = torch.randn(action.shape, generator=generator, device=action.device)
+        pred = self.forward(q_sample(action, t, noise, self.ac), t, history, cond)
+        err = (pred - action).pow(2).mean(-1)
+        return err.mean() if weight is None else (err * weight).sum() / weight.sum()
+
+    @torch.no_grad()
+    def sample(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
+        """Deterministic DDIM (eta = 0) from ``noise`` [B, A] in ``steps`` steps."""
+        c = self.condition(history, cond)
+        ts = ddim_timesteps(self.train_timesteps, steps)
+        cx, c0 = ddim_x0_coefficients(self.ac, ts)
+        x = noise
+        for i in range(len(ts)):
+            x0 = self.denoise(x, ts[i].expand(x.shape[0]), c)
+            x = cx[i] * x + c0[i] * x0
+        return x
+
+
+class MLPStudent(nn.Module):
+    """Baseline: ``[norm(history), norm(latent)] -> action`` with an MLP; no diffusion."""
+
+    def __init__(self, cfg: StudentConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.history_dim, self.cond_dim, self.action_dim = (
+            cfg.history_dim,
+            cfg.cond_dim,
+            cfg.action_dim,
+        )
+        self.history_norm = Normalizer(cfg.history_dim)
+        self.cond_norm = Normalizer(cfg.cond_dim)
+        self.net = mlp(
+            cfg.history_dim + cfg.cond_dim, [cfg.width] * cfg.depth, cfg.action_dim, "elu"
+        )
+
+    def forward(self, history: Tensor, cond: Tensor) -> Tensor:
+        return self.net(torch.cat([self.history_norm(history), self.cond_norm(cond)], -1))
+
+    def loss(
+        self,
+        action: Tensor,
+        history: Tensor,
+        cond: Tensor,
+        generator: torch.Generator | None = None,
+        weight: Tensor | None = None,
+    ) -> Tensor:
+        err = (self.forward(history, cond) - action).pow(2).mean(-1)
+        return err.mean() if weight is None else (err * weight).sum() / weight.sum()
+
+    @torch.no_grad()
+    def sample(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
+        return self.forward(history, cond)
+
+
+def build_student(cfg: StudentConfig) -> nn.Module:
+    """The student of ``cfg.kind`` (explicit = the diffusion student on reference targets)."""
+    return MLPStudent(cfg) if cfg.kind == "mlp" else DiffusionStudent(cfg)
