@@ -51,3 +51,28 @@ def test_garbage_file_rejected(tmp_path):
     p.write_bytes(b"not a zip")
     with pytest.raises(MotionFileError, match="junk.npz"):
         G1Motion.load(p)
+
+
+def test_interrupted_save_leaves_nothing_that_looks_complete(tmp_path, monkeypatch):
+    m = motion()
+    m.save(tmp_path / "old.npz")
+
+    def boom(self, fh):
+        fh.write(b"PK\x03\x04 half a zip")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(G1Motion, "_write", boom)
+    with pytest.raises(KeyboardInterrupt):
+        m.save(tmp_path / "new.npz")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.npz"]
+    G1Motion.load(tmp_path / "old.npz")
+
+
+def test_meta_and_contacts_roundtrip(tmp_path):
+    m = motion()
+    m.foot_contact[::2, 0] = False
+    m.meta = {"setting": "fast", "scale": {"leg": 0.76}, "source": {"clip": "x"}}
+    back = G1Motion.load(m.save(tmp_path / "m.npz"))
+    assert back.meta == m.meta
+    np.testing.assert_array_equal(back.foot_contact, m.foot_contact)
+    assert back.duration_s == pytest.approx(20 / 50.0)

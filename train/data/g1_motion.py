@@ -7,6 +7,7 @@ in ``sim.g1_facts.JOINT_ORDER``, key bodies in ``sim.g1_facts.KEY_BODIES`` order
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -72,9 +73,19 @@ class G1Motion:
         self.validate(str(path))
         p = Path(path)
         p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_name(p.name + ".tmp.npz")
+        # hidden and not ending in .npz: a leftover from a crash never matches "*.npz"
+        tmp = p.with_name(f".{p.name}.{os.getpid()}.tmp")
+        try:
+            with open(tmp, "wb") as fh:
+                self._write(fh)
+            tmp.replace(p)
+        finally:
+            tmp.unlink(missing_ok=True)
+        return p
+
+    def _write(self, fh) -> None:
         np.savez_compressed(
-            tmp,
+            fh,
             root_pos=self.root_pos.astype(np.float32),
             root_quat=self.root_quat.astype(np.float32),
             joint_pos=self.joint_pos.astype(np.float32),
@@ -88,8 +99,6 @@ class G1Motion:
                 "joint_order": list(G1.joint_names), "keybodies": list(KEY_BODIES),
             })),
         )  # fmt: skip
-        tmp.replace(p)
-        return p
 
     @classmethod
     def load(cls, path: str | Path) -> G1Motion:
