@@ -28,7 +28,7 @@ def pytest_configure(config):
         _NETNS_ERROR = str(e)
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def lcm_netns():
     """Skip (with the reason) where a private network namespace cannot be made."""
     if _NETNS_ERROR is not None:
@@ -93,3 +93,13 @@ def wait_for(pred, timeout: float, step: float = 0.01):
 
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+@pytest.fixture(scope="session")
+def random_artifacts(tmp_path_factory) -> str:
+    """Untrained artifacts written by the real export code (``rgd export --random``)."""
+    from policies.export import export_random
+
+    out = tmp_path_factory.mktemp("artifacts") / "random"
+    export_random(out, seed=0, name="random")
+    return str(out)

@@ -18,6 +18,7 @@ from rgd.cli.app import app
 # command -> the module that provides it (robot-side commands must stay free of train/)
 ONLY = {
     "sim": "sim",
+    "netem": "sim",
     "serve": "serve",
     "prompt": "serve",
     "status": "serve",
@@ -27,6 +28,7 @@ ONLY = {
     "demo": "tools",
     "latency": "tools",
     "replay": "tools",
+    "soak": "tools",
 }
 
 

@@ -72,3 +72,42 @@ def sim_cmd(
             "rejected",
             err=True,
         )
+
+
+@app.command("netem")
+def netem_cmd(
+    robot_url: Annotated[str, typer.Option(help="LCM URL of the robot (rgd sim).")],
+    controller_url: Annotated[str, typer.Option(help="LCM URL of the controller (rgd serve).")],
+    drop_state: Annotated[float, typer.Option(help="Lowstate loss probability.")] = 0.0,
+    drop_cmd: Annotated[float, typer.Option(help="Lowcmd loss probability.")] = 0.0,
+    stall_at: Annotated[float | None, typer.Option(help="Hold all traffic from here [s].")] = None,
+    stall: Annotated[float, typer.Option(help="Length of the stall [s].")] = 0.0,
+    clock_jump_at: Annotated[
+        float | None, typer.Option(help="Shift lowstate utime from here [s].")
+    ] = None,
+    clock_jump: Annotated[float, typer.Option(help="utime shift [s].")] = 0.0,
+    duration: Annotated[float | None, typer.Option(help="Stop after [s].")] = None,
+    seed: Annotated[int, typer.Option(help="Seed for loss draws.")] = 0,
+    armed: Annotated[
+        bool, typer.Option(help="Impair from the start (--no-armed: wait for SIGUSR1).")
+    ] = True,
+) -> None:
+    """Relay robot <-> controller LCM traffic with loss, stalls and clock jumps (fault tests)."""
+    import signal
+
+    from sim.netem import Netem, NetemConfig
+
+    cfg = NetemConfig(
+        robot_url=robot_url, controller_url=controller_url, drop_state=drop_state,
+        drop_cmd=drop_cmd, stall_at_s=stall_at, stall_s=stall, clock_jump_at_s=clock_jump_at,
+        clock_jump_s=clock_jump, duration_s=duration, seed=seed, armed=armed,
+    )  # fmt: skip
+    n = Netem(cfg)
+    signal.signal(signal.SIGUSR1, lambda signum, frame: n.arm())
+
+    def stop(signum, frame):
+        n.stop = True
+
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGINT, stop)
+    typer.echo(json.dumps(n.run()))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -21,6 +22,10 @@ def demo_cmd(
     artifacts: ArtOpt = "artifacts/default",
     duration: Annotated[float | None, typer.Option(help="Motion length [s].")] = None,
     log_dir: Annotated[str | None, typer.Option(help="Keep the session log here.")] = None,
+    gantry: Annotated[
+        bool,
+        typer.Option("--gantry", help="Hang the robot on the sim's gantry (untrained artifacts)."),
+    ] = False,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
@@ -34,6 +39,7 @@ def demo_cmd(
         duration_s=duration,
         log_dir=log_dir,
         lcm_url=lcm_url,
+        gantry=gantry,
     )
     try:
         res = run_demo(cfg, echo=lambda m: typer.echo(m, err=True))
@@ -109,3 +115,46 @@ def replay_cmd(
         plot_session(s, plot)
     if video:
         render_video(s, video)
+
+
+@app.command("soak")
+def soak_cmd(
+    minutes: Annotated[float, typer.Option(help="How long to run [min].")] = 2.0,
+    json_path: Annotated[
+        str | None, typer.Option("--json", help="Write figures to this JSON.")
+    ] = None,
+    artifacts: ArtOpt = "artifacts/default",
+    prompt_every: Annotated[float, typer.Option(help="Prompt period [s].")] = 4.0,
+    gantry: Annotated[bool, typer.Option("--gantry", help="Hang the robot on the gantry.")] = False,
+    log_dir: Annotated[str | None, typer.Option(help="Keep the session here.")] = None,
+    lcm_url: UrlOpt = DEFAULT_LCM_URL,
+) -> None:
+    """Run sim + daemon with prompts for a while; report memory, misses, jitter, faults."""
+    from rgd.daemon.soak import SoakConfig, run_soak
+
+    cfg = SoakConfig(
+        minutes=minutes,
+        artifacts=artifacts,
+        prompt_every_s=prompt_every,
+        gantry=gantry,
+        log_dir=log_dir,
+        lcm_url=lcm_url,
+    )
+    try:
+        res = run_soak(cfg, echo=lambda m: typer.echo(m, err=True))
+    except (RuntimeError, TimeoutError) as e:
+        fail(f"soak failed: {e}", code=1)
+    for k in (
+        "minutes",
+        "missed_deadlines",
+        "rss_growth_pct",
+        "faults",
+        "prompts_ok",
+        "prompts_rejected",
+        "prompt_outcomes",
+        "jitter_p99_ms",
+        "final_state",
+    ):
+        typer.echo(f"{k:18s} {res[k]}")
+    if json_path:
+        Path(json_path).write_text(json.dumps(res, indent=2))

@@ -34,6 +34,13 @@ class SafetyConfig(RgdConfig):
         ge=1,
         description="Consecutive control ticks with a joint at its effort limit that fault.",
     )
+    watchdog_ticks: float = Field(
+        5.0,
+        gt=1.0,
+        le=100.0,
+        description="A gap between control ticks longer than this many periods faults (the "
+        "loop stalled; the robot's motor timeout has likely fired).",
+    )
     max_dq_des_per_tick: float = Field(
         0.25, gt=0.0, le=3.0, description="Largest change of any q_des between ticks [rad]."
     )
@@ -90,6 +97,13 @@ class ServeConfig(RgdConfig):
         0.5, ge=0.0, le=10.0, description="Listen for another controller before starting [s]."
     )
     cpu: int | None = Field(None, ge=0, description="Pin the control loop to this CPU.")
+    generator_nice: int = Field(
+        10,
+        ge=0,
+        le=19,
+        description="Nice increment of the generator process: it must never take CPU from "
+        "the control loop or the robot.",
+    )
     rt_priority: int | None = Field(
         None, ge=1, le=99, description="SCHED_FIFO priority for the loop (where permitted)."
     )

@@ -4,7 +4,8 @@
 in ``rgd serve``, or ``G1Sim`` in-process for evaluation); pacing, LCM and the generator
 worker live in ``rgd.daemon.server``. States (values match ``status_t``)::
 
-    WAIT_STATE -> STAND (ramp from the measured pose to home) -> IDLE (idle latent)
+    WAIT_STATE (no state yet, or the idle latent not generated yet: nothing is commanded)
+    -> STAND (ramp from the measured pose to home) -> IDLE (idle latent)
     IDLE <-> EXECUTE (a prompt's latents, token chosen by elapsed time)
     any -> DAMP (fault or e-stop; latched until reset, which goes through STAND)
 """
@@ -267,7 +268,7 @@ class Controller:
 
     # ------------------------------------------------------------------ the tick
     def tick(self, now: float) -> None:
-        self.now = now
+        prev, self.now = self.now, now
         t0 = time.perf_counter()
         st = self.robot.read_state()
         self.timing.read = time.perf_counter() - t0
@@ -281,16 +282,30 @@ class Controller:
             if self.mode != Mode.WAIT_STATE:
                 self.fault(stale, st, now)
             return
-        reason = self.monitor.check(st) or self._link_fault(now) or self._motor_fault(st)
+        reason = (
+            self._watchdog(prev, now)
+            or self.monitor.check(st)
+            or self._link_fault(now)
+            or self._motor_fault(st)
+        )
         if reason:
             self.fault(reason, st, now)
             return
         if self.mode == Mode.WAIT_STATE:
+            if not self.idle.done:
+                return  # nothing to stand up for until the idle latent exists
             self._enter_stand(st, now)
         if self.mode == Mode.STAND:
             self._stand(st, now)
         else:
             self._policy(st, now)
+
+    def _watchdog(self, prev: float, now: float) -> str | None:
+        gap = now - prev
+        limit = self.cfg.safety.watchdog_ticks * self.cfg.period
+        if self.mode != Mode.WAIT_STATE and prev > 0 and gap > limit:
+            return f"watchdog: control loop stalled {gap * 1e3:.0f} ms"
+        return None
 
     def _link_fault(self, now: float) -> str | None:
         return self.link_fault(now) if self.link_fault else None

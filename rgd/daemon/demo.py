@@ -25,6 +25,9 @@ class DemoConfig(RgdConfig):
     duration_s: float | None = Field(None, gt=0.0, le=30.0, description="Motion length [s].")
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (UDP multicast).")
     log_dir: str | None = Field(None, description="Keep the session log here.")
+    gantry: bool = Field(
+        False, description="Hang the robot on the sim's gantry (for untrained artifacts)."
+    )
     settle_s: float = Field(
         1.0, ge=0.0, le=10.0, description="Keep recording after the motion [s]."
     )
@@ -35,7 +38,8 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
     t0 = time.monotonic()
     out_path = Path(cfg.out)
     log_dir = cfg.log_dir or str(out_path.with_name(out_path.stem + "_session"))
-    with DaemonProcess(cfg.artifacts, cfg.lcm_url, log_dir) as d:
+    sim_args = ("--gantry",) if cfg.gantry else ()
+    with DaemonProcess(cfg.artifacts, cfg.lcm_url, log_dir, sim_args=sim_args) as d:
         echo("starting rgd sim + rgd serve ...")
         d.wait_state("IDLE", timeout=cfg.timeout_s)
         echo(f"robot idle after {time.monotonic() - t0:.1f} s; prompt: {cfg.prompt!r}")

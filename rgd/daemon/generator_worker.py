@@ -29,13 +29,15 @@ class GenRequest:
 
 
 def _worker_main(
-    artifacts: str, idle: GenRequest, req_q: mp.Queue, out_q: mp.Queue, cpu: int | None
+    artifacts: str, idle: GenRequest, req_q: mp.Queue, out_q: mp.Queue, nice: int
 ) -> None:
+    from rgd.procutil import die_with_parent
+
+    die_with_parent()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
-    if cpu is not None and hasattr(os, "sched_setaffinity"):
-        with contextlib.suppress(OSError):
-            os.sched_setaffinity(0, {cpu})
+    with contextlib.suppress(OSError):
+        os.nice(nice)  # never take CPU from the control loop or the robot
     import torch
 
     torch.set_num_threads(1)
@@ -105,7 +107,7 @@ def _generate(gen, req: GenRequest, req_q: mp.Queue, out_q: mp.Queue) -> list:
 class GeneratorWorker:
     """Parent-side handle of the worker process."""
 
-    def __init__(self, artifacts: str, idle: GenRequest, cpu: int | None = None):
+    def __init__(self, artifacts: str, idle: GenRequest, nice: int = 10):
         """Starts the process; it loads the artifact, generates the idle latent once
         (reported as "ready" with its tokens) and then serves requests."""
         ctx = mp.get_context("spawn")
@@ -113,7 +115,7 @@ class GeneratorWorker:
         self.out_q: mp.Queue = ctx.Queue()
         self.proc = ctx.Process(
             target=_worker_main,
-            args=(artifacts, idle, self.req_q, self.out_q, cpu),
+            args=(artifacts, idle, self.req_q, self.out_q, nice),
             name="rgd-generator",
             daemon=True,
         )

@@ -30,6 +30,7 @@ from rgd.daemon.generator_worker import GeneratorWorker, GenRequest
 from rgd.daemon.link import LcmLink, new_source_id
 from rgd.daemon.prompts import PromptGate, PromptRejected
 from rgd.daemon.ticklog import TickLog
+from rgd.procutil import die_with_parent
 from rgd.timing import Pacer
 
 EVENT_KINDS = {
@@ -99,8 +100,8 @@ class Daemon:
         self.cfg = cfg
         self.stop_requested = False
         self.exit_reason = ""
-        self.art = load(cfg)
-        self.spec = ControlSpec.from_manifest(self.art.manifest)
+        self.art = None
+        self.spec: ControlSpec | None = None
         self.source_id = new_source_id()
         self.log_dir = Path(cfg.log_dir) if cfg.log_dir else None
         stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -169,11 +170,13 @@ class Daemon:
         if cfg.sim:
             self._start_sim()
         self.link = LcmLink(cfg.lcm_url, self.source_id, log=self.writer.write)
-        self._refuse_if_other_controller()
+        self._refuse_if_other_controller()  # before any heavy work: never load beside another
+        self.art = load(cfg)
+        self.spec = ControlSpec.from_manifest(self.art.manifest)
         idle = GenRequest(
             "__idle__", cfg.idle_prompt, cfg.idle_duration_s, cfg.seed, time.monotonic()
         )
-        self.worker = GeneratorWorker(cfg.artifacts, idle, cpu=None)
+        self.worker = GeneratorWorker(cfg.artifacts, idle, nice=cfg.generator_nice)
         self.ctrl = Controller(
             self.art.student, self.spec, cfg, self.link, self, link_fault=self._link_fault
         )
@@ -197,7 +200,9 @@ class Daemon:
             "--json",
             *self.cfg.sim_args,
         ]
-        self.sim_proc = subprocess.Popen(args, stdout=out, stderr=subprocess.PIPE, text=True)
+        self.sim_proc = subprocess.Popen(
+            args, stdout=out, stderr=subprocess.DEVNULL, text=True, preexec_fn=die_with_parent
+        )
         log(f"started rgd sim (pid {self.sim_proc.pid})")
 
     def _refuse_if_other_controller(self) -> None:
@@ -234,7 +239,10 @@ class Daemon:
             self.link.close()
         self.writer.close()
         if self.log_dir:
-            self.ticks.save(self.log_dir / "ticks.npz")
+            try:
+                self.ticks.save(self.log_dir / "ticks.npz")
+            except OSError as e:
+                log(f"could not write per-tick timings: {e}")
 
     # ------------------------------------------------------------------ loop
     def run(self) -> dict:
@@ -388,7 +396,7 @@ class Daemon:
         s.state_age_ms = (now - st.rx_time) * 1e3 if st is not None else -1.0
         s.inference_ms = ctrl.timing.infer * 1e3
         s.fault_reason = ctrl.fault_reason
-        s.artifact = self.art.manifest.name
+        s.artifact = self.art.manifest.name if self.art else ""
         s.logging = self.writer.status
         s.source_id = self.source_id
         s.last_transition = ctrl.last_transition
@@ -435,11 +443,7 @@ def stop_on_signals(daemon: Daemon):
 
 def run_serve(cfg: ServeConfig) -> int:
     """Serve until a signal or ``duration_s``; returns the process exit code."""
-    try:
-        daemon = Daemon(cfg)
-    except StartupError as e:
-        print(f"rgd serve: {e}", file=sys.stderr)
-        return e.code
+    daemon = Daemon(cfg)
     with stop_on_signals(daemon):
         try:
             summary = daemon.run()
@@ -447,8 +451,11 @@ def run_serve(cfg: ServeConfig) -> int:
             print(f"rgd serve: {e}", file=sys.stderr)
             return e.code
     if cfg.log_dir:
-        cfg.save(Path(cfg.log_dir) / "serve_config.json")
-        (Path(cfg.log_dir) / "serve_summary.json").write_text(json.dumps(summary, indent=2))
+        try:
+            cfg.save(Path(cfg.log_dir) / "serve_config.json")
+            (Path(cfg.log_dir) / "serve_summary.json").write_text(json.dumps(summary, indent=2))
+        except OSError as e:
+            log(f"could not write the session summary: {e}")
     log(
         f"exit: {summary['exit_reason']}, {summary['ticks']} ticks, "
         f"{summary['missed_deadlines']} missed deadlines, jitter p99 "

@@ -1,0 +1,92 @@
+"""Run the fault matrix, the fuzzers (bigger budget) and a long soak, and write the tables of
+``docs/reliability.md`` from what they observed.
+
+    python bench/reliability_report.py [--soak-minutes 30] [--fuzz-examples 5000] \
+        [--out docs/reliability_results.md]
+
+Every row comes from a test that asserts its outcome; the times are the ones the tests
+measured. Prints the Markdown and writes it to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _machine() -> str:
+    cpu = "unknown cpu"
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    py = platform.python_version()
+    return f"{platform.machine()}, {os.cpu_count()} cores ({cpu}), Python {py}"
+
+
+def _commit() -> str:
+    r = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    return r.stdout.strip() or "unknown"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--soak-minutes", type=float, default=30.0)
+    ap.add_argument("--fuzz-examples", type=int, default=5000)
+    ap.add_argument("--out", default="docs/reliability_results.md")
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        report = Path(tmp) / "faults.jsonl"
+        env = {
+            **os.environ,
+            "RGD_FAULT_REPORT": str(report),
+            "RGD_SOAK_MINUTES": str(a.soak_minutes),
+            "RGD_FUZZ_EXAMPLES": str(a.fuzz_examples),
+        }
+        t0 = time.monotonic()
+        r = subprocess.run(
+            [sys.executable, "-m", "pytest", "-q", "tests/faults", "-p", "no:cacheprovider"],
+            env=env,
+            capture_output=True,
+            text=True,
+        )
+        wall = time.monotonic() - t0
+        rows = [json.loads(x) for x in report.read_text().splitlines()] if report.exists() else []
+    summary = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else "no output"
+    lines = [
+        f"Produced by `python bench/reliability_report.py --soak-minutes {a.soak_minutes:g} "
+        f"--fuzz-examples {a.fuzz_examples}` at commit `{_commit()}` on {_machine()}, "
+        f"{time.strftime('%Y-%m-%d')}; pytest: {summary} ({wall / 60:.1f} min).",
+        "",
+        "| case | observed outcome | time to outcome |",
+        "|---|---|---|",
+    ]
+    for row in rows:
+        t = (
+            ""
+            if row.get("seconds") is None
+            else f"{row['seconds'] * 1e3:.0f} ms"
+            if row["seconds"] < 10
+            else f"{row['seconds']:.1f} s"
+        )
+        lines.append(f"| {row['case']} | {row['outcome']} | {t} |")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if r.returncode != 0:
+        print(r.stdout[-5000:], file=sys.stderr)
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(text)
+    sys.exit(r.returncode)
+
+
+if __name__ == "__main__":
+    main()

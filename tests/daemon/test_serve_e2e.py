@@ -1,0 +1,244 @@
+"""``rgd serve`` end to end: real sim, real LCM (private netns), untrained real artifacts."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import lcm_types as T
+from rgd import protocol
+from rgd.daemon.client import EVENT_NAMES, Client
+from rgd.daemon.harness import DaemonProcess, wait_prompt_end
+from rgd.daemon.replay import read_log
+from tests.conftest import rgd_exe, wait_for
+from tests.lcm_helpers import Peer
+
+pytestmark = pytest.mark.lcm
+TICK = 0.02
+# untrained artifacts make the robot flail: keep it on the sim's gantry, as one would a real one;
+# a longer motor timeout keeps a CPU-starved test machine from tripping it
+GANTRY = ("--gantry", "--motor-timeout", "0.5")
+
+
+def kinds(events) -> list[str]:
+    return [EVENT_NAMES[e.kind] for e in events]
+
+
+def test_serve_reaches_idle_prompt_runs_and_sigterm_damps(lcm_netns, random_artifacts):
+    with DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
+        d.wait_state("IDLE", timeout=90)
+        pid = d.client.send_prompt("wave your right hand", 2.0)
+        evs = wait_prompt_end(d.client, pid, 30)
+        assert kinds(evs)[:2] == ["accepted", "started"], [
+            (k, e.reason) for k, e in zip(kinds(evs), evs, strict=True)
+        ]
+        assert kinds(evs)[-1] == "finished"
+        started = evs[1]
+        assert 0 < started.since_prompt_ms < 5000
+        fin = evs[-1]
+        assert fin.motion_s == pytest.approx(2.0, abs=0.21)
+        assert fin.first_token_ms > 0 and fin.full_latent_ms >= fin.first_token_ms
+        d.wait_state("IDLE", timeout=5)
+        rc = d.stop(signal.SIGTERM)
+        assert rc == 0, d.stderr[-3000:]
+        s = read_log(d.log_file())
+    cmds = s.of(protocol.LOWCMD)
+    assert len(cmds) > 100
+    assert all(c.mode == T.lowcmd_t.MODE_DAMPING for c in cmds[-10:])
+    assert cmds[-11].mode == T.lowcmd_t.MODE_NORMAL
+    summary = d.summary()
+    assert summary["exit_reason"] == "SIGTERM"
+
+
+def test_estop_within_two_ticks_and_reset_recovers(lcm_netns, random_artifacts):
+    with DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
+        d.wait_state("IDLE", timeout=90)
+        peer = Peer(lcm_netns, (protocol.LOWCMD,))
+        time.sleep(0.3)
+        t_estop = time.time()
+        s = d.client.control(T.control_t.ESTOP, lambda s: s.state == T.status_t.DAMP)
+        assert s.fault_reason.startswith("e-stop")
+        time.sleep(0.1)
+        cmds = [T.lowcmd_t.decode(b) for _, b in peer.messages(protocol.LOWCMD)]
+        peer.close()
+        first_damp = next(c for c in cmds if c.mode == T.lowcmd_t.MODE_DAMPING)
+        assert (first_damp.utime / 1e6 - t_estop) <= 2 * TICK + 0.005
+        # prompts are refused while damped, with the reason
+        pid = d.client.send_prompt("walk forward")
+        evs = wait_prompt_end(d.client, pid, 5)
+        assert kinds(evs) == ["rejected"] and "damping" in evs[0].reason
+        d.client.control(T.control_t.RESET, lambda s: s.state != T.status_t.DAMP)
+        d.wait_state("IDLE", timeout=30)
+        assert d.stop() == 0
+
+
+def test_sim_killed_damp_within_three_ticks(lcm_netns, random_artifacts, spawn):
+    sim = spawn(*rgd_exe(), "sim", "--lcm-url", lcm_netns, "--quiet", *GANTRY)
+    with DaemonProcess(random_artifacts, lcm_netns, sim=False) as d:
+        d.wait_state("IDLE", timeout=90)
+        peer = Peer(lcm_netns, (protocol.LOWSTATE, protocol.LOWCMD))
+        time.sleep(0.5)
+        sim.p.send_signal(signal.SIGKILL)
+        sim.p.wait()
+        time.sleep(0.5)
+        states = [T.lowstate_t.decode(b) for _, b in peer.messages(protocol.LOWSTATE)]
+        cmds = [T.lowcmd_t.decode(b) for _, b in peer.messages(protocol.LOWCMD)]
+        peer.close()
+        last_state = max(s.utime for s in states) / 1e6
+        first_damp = next(c for c in cmds if c.mode == T.lowcmd_t.MODE_DAMPING)
+        assert first_damp.utime / 1e6 - last_state <= 3 * TICK + TICK + 0.005
+        st = d.client.status()
+        assert st.state_name == "DAMP" and st.fault_reason.startswith("stale state")
+        assert d.stop() == 0
+
+
+def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifacts):
+    with DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
+        d.wait_state("IDLE", timeout=90)
+        c = d.client
+        cases = {
+            "empty": c.send_prompt(""),
+            "long": c.send_prompt("w" * 501),
+            "control": c.send_prompt("wave\x07 hand"),
+            "utf8": c.send_prompt("", raw_text=b"wave \xff hand"),
+        }
+        for name, pid in cases.items():
+            evs = wait_prompt_end(c, pid, 5)
+            assert kinds(evs) == ["rejected"], name
+            assert evs[0].reason, name
+        before = c.status()
+        flood = []
+        for _ in range(100):  # a flood: 100 prompts per second
+            flood.append(c.send_prompt("walk forward", 1.0))
+            c.spin(0.01)
+        c.spin(1.0)
+        after = c.status()
+        assert (
+            after.prompts_accepted
+            + after.prompts_rejected
+            - (before.prompts_accepted + before.prompts_rejected)
+            == 100
+        )
+        assert after.prompts_rejected - before.prompts_rejected >= 85
+        rejected = [e for pid in flood for e in c.prompt_events(pid) if e.kind == 1]
+        assert len(rejected) >= 80 and all(e.reason for e in rejected)
+        assert {e.reason for e in rejected} <= {
+            "too many prompts (flood control)",
+            "queue full (4 prompts waiting)",
+        }
+        assert after.loop_rate_hz == pytest.approx(50.0, abs=1.5)
+        assert after.deadline_misses == before.deadline_misses
+        assert d.stop() == 0
+
+
+def test_second_daemon_refused(lcm_netns, random_artifacts):
+    with DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
+        d.wait_state("IDLE", timeout=90)
+        r = subprocess.run(
+            [*rgd_exe(), "serve", "--artifacts", random_artifacts, "--lcm-url", lcm_netns],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert r.returncode == 1
+        assert "another controller" in r.stderr
+        assert d.client.status().state_name == "IDLE"
+        assert d.stop() == 0
+
+
+def test_corrupt_manifest_refused_naming_field(tmp_path, random_artifacts):
+    bad = tmp_path / "bad"
+    shutil.copytree(random_artifacts, bad)
+    m = json.loads((bad / "manifest.json").read_text())
+    m["joint_order"] = list(reversed(m["joint_order"]))
+    (bad / "manifest.json").write_text(json.dumps(m))
+    r = subprocess.run(
+        [*rgd_exe(), "serve", "--artifacts", str(bad)], capture_output=True, text=True, timeout=60
+    )
+    assert r.returncode == 2
+    assert "joint_order" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    r = subprocess.run(
+        [*rgd_exe(), "serve", "--artifacts", str(tmp_path / "none")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and "cannot load artifact" in r.stderr
+
+
+def test_client_without_daemon_says_so(lcm_netns):
+    r = subprocess.run(
+        [*rgd_exe(), "prompt", "walk", "--lcm-url", lcm_netns],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    )
+    assert r.returncode == 3 and "no rgd daemon answering" in r.stderr
+    r = subprocess.run(
+        [*rgd_exe(), "status", "--lcm-url", lcm_netns], capture_output=True, text=True, timeout=30
+    )
+    assert r.returncode == 3 and "no rgd daemon answering" in r.stderr
+
+
+BLOCK_TRAIN = """
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name == "train" or name.startswith("train."):
+            raise ImportError("train is not importable in this test")
+sys.meta_path.insert(0, Block())
+"""
+
+
+def test_serve_path_does_not_import_train(lcm_netns, random_artifacts):
+    """`rgd serve --sim` runs (and damps on exit) with `train` unimportable."""
+    code = (
+        BLOCK_TRAIN
+        + f"""
+sys.argv = ["rgd", "serve", "--sim", "--artifacts", {random_artifacts!r}, "--duration", "3",
+            "--lcm-url", {lcm_netns!r}, "--sim-arg=--gantry"]
+from rgd.cli import main
+try:
+    main()
+finally:
+    assert not any(m == "train" or m.startswith("train.") for m in sys.modules)
+"""
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "exit: duration reached" in r.stderr
+    for cmd in ("sim", "prompt", "status", "estop"):
+        code = (
+            BLOCK_TRAIN
+            + f"""
+from rgd.cli import load_commands
+load_commands([{cmd!r}, "--help"])
+import rgd.daemon.server, rgd.daemon.client
+assert not any(m == "train" or m.startswith("train.") for m in sys.modules)
+"""
+        )
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+        assert r.returncode == 0, (cmd, r.stderr[-2000:])
+
+
+def test_status_fields(lcm_netns, random_artifacts):
+    with DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
+        d.wait_state("IDLE", timeout=90)
+        s = Client(lcm_netns).status()
+        assert s.artifact == "random" and s.generator in ("ready", "generating")
+        assert s.state_age_ms < 3 * TICK * 1e3
+        assert 45 < s.loop_rate_hz < 55
+        assert "STAND->IDLE" in s.last_transition
+        assert s.inference_ms > 0
+        assert d.stop() == 0
+    ticks = np.load(d.log_dir / "ticks.npz")
+    assert ticks["ticks"].shape[1] == len(ticks["fields"])
+    assert wait_for(lambda: True, 0.1)

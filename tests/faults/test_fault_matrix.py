@@ -1,0 +1,234 @@
+"""The fault-injection matrix (issue 9): each case asserts the observed outcome and the time to
+it, on real processes over LCM in the private network namespace."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import time
+
+import pytest
+
+import lcm_types as T
+from rgd.daemon.harness import wait_prompt_end
+from tests.faults.rig import CTRL_URL, ROBOT_URL, TICK, Rig, record, rgd
+
+pytestmark = [pytest.mark.lcm, pytest.mark.faults]
+DAMP = T.status_t.DAMP
+
+
+def is_damp(s) -> bool:
+    return s.state == DAMP
+
+
+def test_sim_killed_mid_motion(lcm_netns, random_artifacts):
+    with Rig(random_artifacts) as rig:
+        pid = rig.client.send_prompt("walk forward", 5.0)
+        assert rig.wait_status(lambda s: s.state == T.status_t.EXECUTE, 20), "never started"
+        time.sleep(0.5)
+        rig.sim.send_signal(signal.SIGKILL)
+        rig.sim.wait()
+        s = rig.wait_status(is_damp, 5)
+        time.sleep(0.2)
+        last_state = max(m.utime for _, m in rig.lowstates()) / 1e6
+        t_damp = rig.first_damping_after(last_state)
+        evs = wait_prompt_end(rig.client, pid, 2)
+    assert s is not None and s.fault_reason.startswith("stale state")
+    dt = t_damp - last_state
+    record("sim killed mid-motion", f"DAMP ({s.fault_reason})", dt)
+    assert dt <= 3 * TICK + TICK + 0.005  # stale after 3 ticks, detected at the next tick
+    assert [e.kind for e in evs][-1] == T.prompt_event_t.PREEMPTED
+
+
+def test_daemon_killed_sim_motor_timeout(lcm_netns, random_artifacts):
+    with Rig(random_artifacts, sim_args=("--motor-timeout", "0.2")) as rig:
+        time.sleep(0.5)
+        rig.daemon.proc.send_signal(signal.SIGKILL)
+        rig.daemon.proc.wait()
+        time.sleep(0.6)
+        cmds = [c for _, c in rig.lowcmds()]
+        states = [s for _, s in rig.lowstates()]
+    t_last_cmd = max(c.utime for c in cmds) / 1e6
+    damp = [
+        s
+        for s in states
+        if s.motor_mode == T.lowstate_t.MOTOR_DAMPING and s.utime / 1e6 > t_last_cmd
+    ]
+    assert damp, "the robot never fell back to damping"
+    dt = damp[0].utime / 1e6 - t_last_cmd
+    record("daemon killed", "robot motors DAMPING (motor timeout 0.2 s)", dt)
+    assert 0.15 <= dt <= 0.2 + 0.03  # timeout counted from the last command's arrival
+
+
+def test_sim_restarted_needs_reset(lcm_netns, random_artifacts):
+    with Rig(random_artifacts) as rig:
+        rig.sim.send_signal(signal.SIGKILL)
+        rig.sim.wait()
+        assert rig.wait_status(is_damp, 5)
+        rig.start_sim()
+        time.sleep(2.0)
+        s = rig.status()
+        t_restart = time.time() - 2.0
+        normal_after = [
+            c
+            for _, c in rig.lowcmds()
+            if c.utime / 1e6 > t_restart + 0.5 and c.mode == T.lowcmd_t.MODE_NORMAL
+        ]
+        pid = rig.client.send_prompt("wave your right hand", 2.0)
+        evs = wait_prompt_end(rig.client, pid, 5)
+        t0 = time.monotonic()
+        rig.client.control(T.control_t.RESET, lambda s: s.state != DAMP)
+        rig.daemon.wait_state("IDLE", timeout=30)
+        t_idle = time.monotonic() - t0
+    assert s.state == DAMP and s.fault_reason.startswith("stale state")
+    assert not normal_after, "motion resumed without a reset"
+    assert [e.kind for e in evs] == [T.prompt_event_t.REJECTED]
+    record("sim restarted", "stays DAMP until rgd reset; reset -> STAND -> IDLE", t_idle)
+
+
+LOSS = [("cmd", 0.05), ("cmd", 0.2), ("cmd", 0.5), ("state", 0.05), ("state", 0.2), ("state", 0.5)]
+
+
+@pytest.mark.parametrize("where,p", LOSS, ids=[f"{w}-{int(p * 100)}pct" for w, p in LOSS])
+def test_packet_loss(lcm_netns, random_artifacts, where, p):
+    arg = "--drop-cmd" if where == "cmd" else "--drop-state"
+    hold_s = 8.0
+    with Rig(random_artifacts, netem=(arg, str(p), "--seed", "1")) as rig:
+        t0 = time.monotonic()
+        s = rig.wait_status(is_damp, hold_s)
+        dt = time.monotonic() - t0
+        final = s or rig.status()
+    if s is None:
+        record(f"{int(p * 100)}% loss on {where}", f"keeps running ({final.state_name})", hold_s)
+    else:
+        record(f"{int(p * 100)}% loss on {where}", f"DAMP ({s.fault_reason})", dt)
+        assert s.fault_reason, "damping without a reason"
+    if p <= 0.05 or where == "state":
+        assert s is None, f"faulted at {p:.0%} {where} loss: {s.fault_reason}"
+    if where == "cmd" and p >= 0.5:
+        assert s is not None and "motors in damping" in s.fault_reason
+
+
+def test_traffic_stall_200ms(lcm_netns, random_artifacts):
+    with Rig(random_artifacts, netem=("--stall-at", "3.0", "--stall", "0.2")) as rig:
+        s = rig.wait_status(is_damp, 12)
+    assert s is not None
+    record("200 ms network stall", f"DAMP ({s.fault_reason})")
+    assert s.fault_reason.startswith("stale state")
+
+
+def test_daemon_stall_200ms_watchdog(lcm_netns, random_artifacts):
+    with Rig(random_artifacts) as rig:
+        time.sleep(0.5)
+        rig.daemon.proc.send_signal(signal.SIGSTOP)
+        time.sleep(0.2)
+        rig.daemon.proc.send_signal(signal.SIGCONT)
+        t0 = time.monotonic()
+        s = rig.wait_status(is_damp, 3)
+        dt = time.monotonic() - t0
+    assert s is not None
+    record("200 ms daemon stall (SIGSTOP)", f"DAMP ({s.fault_reason})", dt)
+    assert s.fault_reason.startswith(("watchdog", "robot motors in damping"))
+
+
+@pytest.mark.parametrize("jump_s", [3600.0, -3600.0], ids=["forward_1h", "back_1h"])
+def test_sender_clock_jump(lcm_netns, random_artifacts, jump_s):
+    with Rig(random_artifacts, netem=("--clock-jump-at", "0", "--clock-jump", str(jump_s))) as rig:
+        s = rig.wait_status(is_damp, 5)
+        final = rig.status()
+    record(
+        f"robot clock jump {jump_s:+.0f} s",
+        f"no effect ({final.state_name})" if s is None else f"DAMP ({s.fault_reason})",
+    )
+    assert s is None and final.state_name == "IDLE"
+    assert final.state_age_ms < 3 * TICK * 1e3  # ages come from arrival time, not sender clock
+
+
+def test_second_daemon_refused(lcm_netns, random_artifacts):
+    with Rig(random_artifacts) as rig:
+        t0 = time.monotonic()
+        r = subprocess.run(
+            rgd("serve", "--artifacts", random_artifacts, "--lcm-url", ROBOT_URL),
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        dt = time.monotonic() - t0
+        s = rig.status()
+    record("second daemon on the same URL", "refused at start (exit 1)", dt)
+    assert r.returncode == 1 and "another controller" in r.stderr
+    assert s.state_name == "IDLE"
+
+
+def test_artifact_swapped_on_disk(lcm_netns, random_artifacts, tmp_path):
+    art = tmp_path / "art"
+    shutil.copytree(random_artifacts, art)
+    with Rig(str(art)) as rig:
+        before = rig.status()
+        (art / "student.ts").write_bytes(b"not a model")
+        m = json.loads((art / "manifest.json").read_text())
+        m["name"] = "swapped"
+        (art / "manifest.json").write_text(json.dumps(m))
+        time.sleep(2.0)
+        after = rig.status()
+    assert after.state_name == "IDLE" and after.artifact == before.artifact == "random"
+    assert after.ticks > before.ticks + 80
+    r = subprocess.run(
+        rgd("serve", "--artifacts", str(art), "--lcm-url", CTRL_URL),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    record("artifact swapped on disk", "no effect while running; restart refuses (sha256)")
+    assert r.returncode == 2 and "student.ts" in r.stderr
+
+
+def test_disk_full_for_log(lcm_netns, random_artifacts, tmp_path):
+    if os.geteuid() != 0 or not shutil.which("unshare"):
+        pytest.skip("needs root to mount a small tmpfs in a private mount namespace")
+    log_dir = tmp_path / "tiny"
+    log_dir.mkdir()
+    prefix = (
+        "unshare",
+        "-m",
+        "sh",
+        "-c",
+        f'mount -t tmpfs -o size=256k tmpfs "{log_dir}" && exec "$@"',
+        "sh",
+    )
+    with Rig(random_artifacts, log_dir=log_dir, serve_prefix=prefix) as rig:
+        before = rig.status()
+        s = rig.wait_status(lambda s: s.logging.startswith("stopped"), 10)
+        time.sleep(1.0)
+        after = rig.status()
+    assert s is not None, "log never reported stopping"
+    record("disk full for the log", f"loop unaffected; status logging: {s.logging!r}")
+    assert "space" in s.logging
+    assert after.state_name == "IDLE"
+    assert after.deadline_misses - before.deadline_misses <= 2  # a busy machine may miss one
+    assert after.loop_rate_hz == pytest.approx(50.0, abs=1.5)
+
+
+def test_cpu_contention(lcm_netns, random_artifacts):
+    with Rig(random_artifacts) as rig:
+        before = rig.status()
+        hogs = [subprocess.Popen(["python3", "-c", "while True: pass"]) for _ in range(2)]
+        try:
+            s = rig.wait_status(is_damp, 8)
+            after = s or rig.status()
+        finally:
+            for h in hogs:
+                h.kill()
+    misses = after.deadline_misses - before.deadline_misses
+    outcome = (
+        f"no fault; jitter p99 {after.jitter_p99_ms:.2f} ms, {misses} missed deadlines"
+        if s is None
+        else f"DAMP ({s.fault_reason})"
+    )
+    record("CPU contention (2 busy processes)", outcome)
+    if s is not None:  # a fault is only acceptable when the state really went stale
+        assert s.fault_reason.startswith(("stale state", "robot motors in damping", "watchdog"))
+    assert after.jitter_p99_ms >= 0 and after.loop_rate_hz > 0

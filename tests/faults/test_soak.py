@@ -1,0 +1,33 @@
+"""A short soak (CI runs 2 minutes; docs/reliability.md reports 30): sim + daemon with a prompt
+every few seconds."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from rgd.daemon.soak import SoakConfig, run_soak
+from tests.faults.rig import record
+
+pytestmark = [pytest.mark.lcm, pytest.mark.faults]
+
+
+def test_soak(lcm_netns, random_artifacts):
+    minutes = float(os.environ.get("RGD_SOAK_MINUTES", "2"))
+    r = run_soak(
+        SoakConfig(minutes=minutes, artifacts=random_artifacts, gantry=True, lcm_url=lcm_netns),
+        echo=lambda m: None,
+    )
+    record(
+        f"soak {minutes:g} min",
+        f"{r['prompts_ok']} prompts finished, faults {r['faults']}, "
+        f"RSS growth {r['rss_growth_pct']:.1f}%, {r['missed_deadlines']} missed deadlines",
+    )
+    assert r["faults"] == [], r["faults"]
+    assert r["final_state"] == "IDLE"
+    assert r["prompts_sent"] >= minutes * 60 / 4 - 1
+    assert set(r["prompt_outcomes"]) <= {"finished", "preempted"}, r["prompt_outcomes"]
+    assert r["prompts_ok"] >= 0.8 * r["prompts_sent"]
+    assert r["rss_growth_pct"] < 5.0
+    assert r["ticks"] >= 0.95 * minutes * 60 * 50
