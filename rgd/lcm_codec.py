@@ -6,6 +6,7 @@ message; a test round-trips each pair.
 
 from __future__ import annotations
 
+import struct
 from functools import cache
 from typing import TypeVar
 
@@ -65,6 +66,18 @@ def from_msg(msg, cls: type[D]) -> D:
     return cls(**kw)
 
 
+# what lcm's generated decoders raise on bytes that are not the message
+DECODE_ERRORS = (ValueError, struct.error)
+
+
+def try_decode(msg_cls, data: bytes):
+    """``msg_cls.decode(data)``, or None when the bytes are not such a message."""
+    try:
+        return msg_cls.decode(data)
+    except DECODE_ERRORS:
+        return None
+
+
 def encode(obj) -> bytes:
     return to_msg(obj).encode()
 
@@ -73,6 +86,6 @@ def decode(data: bytes, cls: type[D]) -> D:
     """Decode ``data`` as the message paired with ``cls``; raises ValueError on bad bytes."""
     try:
         msg = PAIRS[cls].decode(data)
-    except Exception as e:  # lcm raises ValueError or struct.error on garbage
+    except DECODE_ERRORS as e:
         raise ValueError(f"undecodable {PAIRS[cls].__name__}: {e}") from None
     return from_msg(msg, cls)

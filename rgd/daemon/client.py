@@ -5,7 +5,6 @@ Used by ``rgd prompt``, ``rgd status``, ``rgd estop|reset|stop`` and by tests an
 
 from __future__ import annotations
 
-import contextlib
 import os
 import socket
 import time
@@ -17,6 +16,7 @@ import lcm
 
 import lcm_types as T
 from rgd import protocol
+from rgd.lcm_codec import try_decode
 
 EVENT_NAMES = {
     T.prompt_event_t.ACCEPTED: "accepted",
@@ -45,12 +45,12 @@ class Client:
         self.lc.subscribe(protocol.STATUS, self._on_status)
 
     def _on_event(self, ch: str, data: bytes) -> None:
-        with contextlib.suppress(ValueError):
-            self.events.append(T.prompt_event_t.decode(data))
+        if (m := try_decode(T.prompt_event_t, data)) is not None:
+            self.events.append(m)
 
     def _on_status(self, ch: str, data: bytes) -> None:
-        with contextlib.suppress(ValueError):
-            self.statuses.append(T.status_t.decode(data))
+        if (m := try_decode(T.status_t, data)) is not None:
+            self.statuses.append(m)
 
     def drain(self) -> None:
         """Handle everything already queued on the socket (possibly old messages)."""

@@ -10,6 +10,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -57,14 +58,21 @@ class DaemonProcess:
         self.returncode: int | None = None
         self.stderr = ""
 
+    def _drain_stderr(self) -> None:
+        for line in self.proc.stderr:
+            self._err.append(line)
+
     def __enter__(self) -> DaemonProcess:
         self.proc = subprocess.Popen(
             self.args,
-            stdout=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
             start_new_session=True,
         )
+        self._err: list[str] = []
+        self._reader = threading.Thread(target=self._drain_stderr, daemon=True)
+        self._reader.start()  # a daemon must never block on a full stderr pipe
         return self
 
     def __exit__(self, *exc) -> None:
@@ -78,7 +86,8 @@ class DaemonProcess:
         )
         if not ok:
             if self.proc.poll() is not None:
-                _, err = self.proc.communicate()
+                self._reader.join(timeout=5)
+                err = "".join(self._err)
                 raise RuntimeError(f"rgd serve exited ({self.proc.returncode}): {err[-2000:]}")
             last = self.client.statuses[-1] if self.client.statuses else None
             if last is None:
@@ -93,11 +102,13 @@ class DaemonProcess:
         if self.proc.poll() is None:
             self.proc.send_signal(sig)
         try:
-            _, self.stderr = self.proc.communicate(timeout=timeout)
+            self.proc.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             with contextlib.suppress(ProcessLookupError):
                 os.killpg(self.proc.pid, signal.SIGKILL)  # the daemon and anything it left
-            _, self.stderr = self.proc.communicate(timeout=5)
+            self.proc.wait(timeout=5)
+        self._reader.join(timeout=5)
+        self.stderr = "".join(self._err)
         self.returncode = self.proc.returncode
         return self.returncode
 

@@ -19,7 +19,7 @@ import lcm
 
 import lcm_types as T
 from rgd import protocol
-from rgd.lcm_codec import decode, encode
+from rgd.lcm_codec import decode, encode, try_decode
 from rgd.robot import LowCmd, LowState
 
 
@@ -87,9 +87,8 @@ class LcmLink:
     def _on_state(self, channel: str, data: bytes) -> None:
         now = self.clock()
         self._record(channel, data)
-        try:
-            msg = T.lowstate_t.decode(data)
-        except (ValueError, Exception):
+        msg = try_decode(T.lowstate_t, data)
+        if msg is None:
             self.states_undecodable += 1
             return
         with self._lock:
@@ -103,9 +102,8 @@ class LcmLink:
             self.state_one_way_ms.append((time.time_ns() // 1000 - msg.utime) / 1e3)
 
     def _on_cmd(self, channel: str, data: bytes) -> None:
-        try:
-            msg = T.lowcmd_t.decode(data)
-        except Exception:
+        msg = try_decode(T.lowcmd_t, data)
+        if msg is None:
             return
         if msg.source_id != self.source_id:
             self._record(channel, data)
@@ -119,9 +117,8 @@ class LcmLink:
 
     def _on_control(self, channel: str, data: bytes) -> None:
         self._record(channel, data)
-        try:
-            msg = T.control_t.decode(data)
-        except Exception:
+        msg = try_decode(T.control_t, data)
+        if msg is None:
             self.undecodable[channel] += 1
             return
         self.controls.append((self.clock(), msg))

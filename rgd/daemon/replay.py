@@ -12,6 +12,7 @@ import numpy as np
 
 import lcm_types as T
 from rgd import protocol
+from rgd.lcm_codec import try_decode
 
 DECODERS = {
     protocol.LOWSTATE: T.lowstate_t,
@@ -45,9 +46,8 @@ def read_log(path: str | Path) -> Session:
         cls = DECODERS.get(ev.channel)
         if cls is None:
             continue
-        try:
-            m = cls.decode(ev.data)
-        except ValueError:
+        m = try_decode(cls, ev.data)
+        if m is None:
             s.undecodable[ev.channel] += 1
             continue
         s.msgs.setdefault(ev.channel, []).append(m)

@@ -23,7 +23,9 @@ import numpy as np
 
 import lcm_types as T
 from rgd import protocol
+from rgd.daemon import console
 from rgd.daemon.config import ServeConfig
+from rgd.daemon.console import log
 from rgd.daemon.controller import Controller, ControlSpec, Mode, Motion
 from rgd.daemon.eventlog import EventLogWriter
 from rgd.daemon.generator_worker import GeneratorWorker, GenRequest
@@ -50,11 +52,6 @@ class StartupError(RuntimeError):
         self.code = code
 
 
-def log(msg: str) -> None:
-    sys.stderr.write(f"[rgd serve {time.strftime('%H:%M:%S')}] {msg}\n")
-    sys.stderr.flush()
-
-
 def realtime_hygiene(cfg: ServeConfig) -> list[str]:
     """One torch thread, optional CPU pinning and SCHED_FIFO; returns what was applied."""
     import torch
@@ -74,6 +71,22 @@ def realtime_hygiene(cfg: ServeConfig) -> list[str]:
         except (OSError, AttributeError) as e:
             notes.append(f"SCHED_FIFO not permitted ({e})")
     return notes
+
+
+def precheck(cfg: ServeConfig) -> None:
+    """Manifest fields and file hashes, before anything starts (no TorchScript loaded yet),
+    so a missing or corrupt artifact stops start-up with one line naming the field."""
+    from policies.manifest import ArtifactError, check_files, check_manifest, read_manifest
+
+    path = Path(cfg.artifacts)
+    try:
+        if not path.is_dir():
+            raise ArtifactError(f"no such directory {path}")
+        m = read_manifest(path)
+        check_manifest(m)
+        check_files(m, path)
+    except (ArtifactError, OSError) as e:
+        raise StartupError(f"cannot load artifact {cfg.artifacts}: {e}", code=2) from None
 
 
 def load(cfg: ServeConfig):
@@ -443,11 +456,17 @@ def stop_on_signals(daemon: Daemon):
 
 def run_serve(cfg: ServeConfig) -> int:
     """Serve until a signal or ``duration_s``; returns the process exit code."""
+    try:
+        precheck(cfg)
+    except StartupError as e:
+        print(f"rgd serve: {e}", file=sys.stderr)
+        return e.code
     daemon = Daemon(cfg)
     with stop_on_signals(daemon):
         try:
             summary = daemon.run()
         except StartupError as e:
+            console.close()
             print(f"rgd serve: {e}", file=sys.stderr)
             return e.code
     if cfg.log_dir:
@@ -461,4 +480,5 @@ def run_serve(cfg: ServeConfig) -> int:
         f"{summary['missed_deadlines']} missed deadlines, jitter p99 "
         f"{summary['loop_jitter_p99_ms']:.3f} ms, logging {summary['logging']}"
     )
+    console.close()
     return 0

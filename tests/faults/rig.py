@@ -14,6 +14,7 @@ from pathlib import Path
 import lcm_types as T
 from rgd import protocol
 from rgd.daemon.harness import DaemonProcess
+from rgd.lcm_codec import try_decode
 from tests.lcm_helpers import Peer
 
 ROBOT_URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -146,11 +147,15 @@ class Rig:
             n = len(c.statuses)
         return None
 
+    def _decoded(self, channel: str, cls) -> list[tuple[float, object]]:
+        decoded = ((t, try_decode(cls, b)) for t, b in self.robot.messages(channel))
+        return [(t, m) for t, m in decoded if m is not None]  # skips the fuzzer's garbage
+
     def lowstates(self) -> list[tuple[float, T.lowstate_t]]:
-        return [(t, T.lowstate_t.decode(b)) for t, b in self.robot.messages(protocol.LOWSTATE)]
+        return self._decoded(protocol.LOWSTATE, T.lowstate_t)
 
     def lowcmds(self) -> list[tuple[float, T.lowcmd_t]]:
-        return [(t, T.lowcmd_t.decode(b)) for t, b in self.robot.messages(protocol.LOWCMD)]
+        return self._decoded(protocol.LOWCMD, T.lowcmd_t)
 
     def first_damping_after(self, t: float) -> float | None:
         for _rx, c in self.lowcmds():
