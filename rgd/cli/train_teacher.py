@@ -1,0 +1,122 @@
+"""``rgd train teacher``: PPO teacher (MoE actor, CAS, termination curriculum, DR) on the
+tracking environment; a thin layer over ``train.teacher.runner.run_train_teacher``.
+
+Under ``torchrun --nproc-per-node 2 -m rgd.cli train teacher ...`` each rank runs its own
+environments and gradients are all-reduced (gloo).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from rgd.cli.app import fail
+from rgd.cli.train_group import train_app
+from train.teacher.config import TeacherTrainConfig
+
+_H = TeacherTrainConfig.help
+
+
+def _num(row: dict, key: str, fmt: str = ".2f") -> str:
+    v = row.get(key)
+    return "n/a" if v is None else format(v, fmt)
+
+
+def _headline(row: dict) -> str:
+    return (
+        f"{row.get('stage', '')} return {_num(row, 'episode/return')} "
+        f"fail {_num(row, 'episode/fail_rate')} thr {_num(row, 'curriculum/threshold_m')} m "
+        f"{_num(row, 'perf/env_steps_per_s', '.0f')} env steps/s"
+    )
+
+
+class _Bar:
+    """A rich progress bar over iterations with the headline numbers."""
+
+    def __init__(self) -> None:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+        self.bar = Progress(
+            "[bold]teacher", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+            "{task.description}",
+        )  # fmt: skip
+        self.task = None
+        self.last: dict = {}
+
+    def __call__(self, it: int, total: int, row: dict) -> None:
+        if self.task is None:
+            self.task = self.bar.add_task("", total=total)
+        self.last.update({k: v for k, v in row.items() if v is not None})
+        self.bar.update(self.task, completed=it, total=total, description=_headline(self.last))
+
+    def __enter__(self) -> _Bar:
+        self.bar.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.bar.stop()
+
+
+def _config(data: Path, preset: str, out: Path | None, resume: bool, overrides: dict):
+    from pydantic import ValidationError
+
+    from rgd.config import preset as get_preset
+
+    saved = out / "config.json" if out is not None else None
+    try:
+        if resume and saved is not None and saved.is_file():
+            # the run's own config; only the data path and the stage lengths may change
+            cfg = TeacherTrainConfig.load(saved)
+            keep = {k: v for k, v in overrides.items() if k in ("stage1_iters", "stage2_iters")}
+            return TeacherTrainConfig.model_validate(
+                {**cfg.model_dump(), "data": str(data), **keep}
+            )
+        base = get_preset("train.teacher", preset)
+        fields = {**base.model_dump(), "data": str(data), **overrides}
+        if out is not None:
+            fields["out"] = str(out)
+        return TeacherTrainConfig.model_validate(fields)
+    except (KeyError, ValidationError) as e:
+        fail(f"invalid teacher options: {e}")
+
+
+@train_app.command("teacher")
+def teacher_cmd(
+    data: Annotated[Path, typer.Option(help=_H("data"))],
+    preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
+    out: Annotated[Path | None, typer.Option(help=_H("out"))] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue the run in --out from its checkpoint.")
+    ] = False,
+    seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
+    stage1_iters: Annotated[int | None, typer.Option(help=_H("stage1_iters"))] = None,
+    stage2_iters: Annotated[int | None, typer.Option(help=_H("stage2_iters"))] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Train the privileged teacher: all clips, the error-based filter, the general teacher."""
+    import train.teacher.config  # noqa: F401  (registers the presets)
+    from train.data.g1_motion import MotionFileError
+    from train.teacher.runner import TrainingStopped, run_train_teacher
+
+    over = {"seed": seed, "stage1_iters": stage1_iters, "stage2_iters": stage2_iters}
+    cfg = _config(data, preset, out, resume, {k: v for k, v in over.items() if v is not None})
+    main_rank = os.environ.get("RANK", "0") == "0"  # under torchrun only rank 0 reports
+    try:
+        if quiet or not main_rank:
+            res = run_train_teacher(cfg, resume=resume)
+        else:
+            with _Bar() as bar:
+                res = run_train_teacher(cfg, resume=resume, progress=bar)
+    except (FileNotFoundError, MotionFileError) as e:
+        fail(str(e))
+    except TrainingStopped as e:
+        fail(str(e), code=3)
+    if not main_rank:
+        return
+    typer.echo(
+        f"rgd train teacher: {res['status']} at iteration {res['iteration']}: "
+        f"{_headline(res['last'])}; run: {res['run_dir']}"
+    )

@@ -1,0 +1,175 @@
+"""TrackingEnv: reference-state initialization, observations, steps, terminations, NaN."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from policies.observation import HISTORY_DIM, History, proprio, quat_to_rpy
+from sim.g1_facts import G1
+from train.envs.config import DRConfig, TerminationConfig, TrackingEnvConfig
+from train.envs.geometry import rpy
+from train.envs.observations import BatchHistory
+from train.envs.tracking_env import NonFiniteError, TrackingEnv
+
+
+def make(lib, **kw) -> TrackingEnv:
+    base = {"num_envs": 3, "nthread": 1, "dr": DRConfig(enabled=False)}
+    return TrackingEnv(TrackingEnvConfig(**{**base, **kw}), lib)
+
+
+def test_rsi_matches_the_reference_frame(lib):
+    env = make(lib, num_envs=3)
+    env.set_fixed_starts([(0, 10), (1, 37), (2, 80)])
+    env.reset()
+    s, r, ix = env.batch.gather(), env.ref(0), env.batch.idx
+    np.testing.assert_allclose(s["qpos"][:, ix.qpos_adr], r["q"], atol=1e-12)
+    np.testing.assert_allclose(s["qvel"][:, ix.dof_adr], r["dq"], atol=1e-12)
+    np.testing.assert_allclose(s["qpos"][:, 0:3], r["root_pos"], atol=1e-6)
+    np.testing.assert_allclose(s["qpos"][:, 3:7], r["root_quat"], atol=1e-6)
+    np.testing.assert_allclose(s["keybody_pos"], r["keybody"], atol=1e-5)
+    assert list(env.frame) == [10, 37, 80]
+    # the command in force is the reference pose (no stand-mode pull towards home)
+    np.testing.assert_allclose(env.q_des, r["q"])
+    # privileged differences are zero at the reference state
+    priv = env.obs[:, 5 * 75 : 5 * 75 + 62]
+    assert np.abs(priv[:, :59]).max() < 1e-4
+    env.close()
+
+
+def test_observation_layout_and_student_history(lib):
+    env = make(lib, num_envs=2)
+    assert env.obs.shape == (2, 5 * 75 + 62 + 69) and env.obs_dim == 506
+    assert env.critic_obs.shape == (2, 506 + 26)
+    h = env.student_obs()
+    assert h.shape == (2, HISTORY_DIM)
+    # right after reset: 10 copies of the first step, which is proprio() of the state
+    s, ix = env.batch.gather(), env.batch.idx
+    first = proprio(
+        s["qpos"][0, ix.qpos_adr], s["qvel"][0, ix.dof_adr], (env.q_des[0] - G1.home_q) / 0.25,
+        s["imu_gyro"][0], s["imu_quat"][0], float(env.yaw_ref[0]),
+    )  # fmt: skip
+    np.testing.assert_allclose(h[0].reshape(10, 75), np.tile(first, (10, 1)), atol=1e-6)
+    env.step(np.zeros((2, 23)))
+    h2 = env.student_obs().reshape(2, 10, 75)
+    np.testing.assert_allclose(h2[0, :9], np.tile(first, (9, 1)), atol=1e-6)
+    assert not np.allclose(h2[0, 9], first)
+    env.close()
+
+
+def test_batch_history_is_history():
+    rng = np.random.default_rng(0)
+    bh, hs = BatchHistory(2), [History(), History()]
+    for k in range(14):
+        x = rng.normal(size=(2, 75)).astype(np.float32)
+        ids = np.array([0, 1]) if k != 6 else np.array([1])
+        if k == 9:
+            bh.reset(np.array([0]))
+            hs[0].reset()
+        bh.push(x[ids], ids)
+        for i in ids:
+            hs[i].push(x[i])
+    for i in range(2):
+        np.testing.assert_array_equal(bh.flat()[i], hs[i].flat())
+
+
+def test_rpy_matches_the_robot_side_definition():
+    q = np.random.default_rng(1).normal(size=(20, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    np.testing.assert_allclose(rpy(q), [quat_to_rpy(x) for x in q], atol=1e-12)
+
+
+def test_residual_targets_are_reference_plus_scaled_action(lib):
+    env = make(lib, num_envs=1)
+    a = np.full((1, 23), 0.4)
+    want = np.clip(env.ref(1)["q"] + 0.25 * a, G1.q_lower, G1.q_upper)
+    np.testing.assert_allclose(env.teacher_targets(a), want)
+    home = make(lib, num_envs=1, residual=False)
+    np.testing.assert_allclose(home.teacher_targets(np.zeros((1, 23)))[0], G1.home_q)
+    env.close()
+    home.close()
+
+
+def test_episode_truncates_at_the_clip_end(lib):
+    env = make(lib, num_envs=1)
+    n = int(lib.length[0])
+    env.set_fixed_starts([(0, n - 3)])
+    env.reset()
+    r1 = env.step(np.zeros((1, 23)))
+    assert not (r1.truncated[0] or r1.terminated[0])
+    r2 = env.step(np.zeros((1, 23)))
+    assert r2.truncated[0] and not r2.terminated[0]
+    assert env.frame[0] == n - 3  # reset to the fixed start again
+    assert r2.episodes and r2.episodes[0]["steps"] == 2
+    env.close()
+
+
+def test_deviation_beyond_threshold_terminates(lib):
+    term = TerminationConfig(start_m=0.05, end_m=0.05, schedule="fixed")
+    env = make(lib, num_envs=1, termination=term)
+    env.set_fixed_starts([(0, 0)])
+    env.reset()
+    env.batch.push(0, np.array([3.0, 0.0, 0.0]))  # a hard shove: key bodies leave 5 cm
+    failed = False
+    for _ in range(10):
+        res = env.step(np.zeros((1, 23)))
+        if res.terminated[0]:
+            failed = True
+            assert res.terms["termination"][0] == 1.0
+            assert env.cas.failures.sum() == 1
+            break
+    assert failed
+    env.close()
+
+
+def test_nan_action_names_the_environment(lib):
+    env = make(lib, num_envs=3)
+    a = np.zeros((3, 23))
+    a[2, 5] = np.nan
+    with pytest.raises(NonFiniteError, match="environment 2") as e:
+        env.step(a)
+    assert e.value.env == 2
+    env.close()
+
+
+def test_state_dict_gives_the_same_next_steps(lib):
+    cfg = {"num_envs": 2, "dr": DRConfig(enabled=True), "seed": 3}
+    a, b = make(lib, **cfg), make(lib, **cfg)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        a.step(rng.normal(size=(2, 23)) * 0.1)
+    b.load_state_dict(a.state_dict())
+    for _ in range(5):
+        act = rng.normal(size=(2, 23)) * 0.1
+        ra, rb = a.step(act), b.step(act)
+        np.testing.assert_array_equal(ra.obs, rb.obs)
+        np.testing.assert_array_equal(ra.reward, rb.reward)
+    a.close()
+    b.close()
+
+
+def test_domain_randomization_ranges(lib):
+    env = TrackingEnv(TrackingEnvConfig(num_envs=16, nthread=1, seed=1), lib)
+    assert ((env.friction >= 0.5) & (env.friction <= 2.2)).all() and env.friction.std() > 0.1
+    assert ((env.kp_scale >= 0.75) & (env.kp_scale <= 1.25)).all()
+    assert env.batch.cfg.latency_ms == (20.0, 40.0)
+    m = env.batch.models[0]
+    np.testing.assert_allclose(m.geom_friction[:, 0], env.friction[0])
+    ids = env.batch.idx.actuator_ids
+    np.testing.assert_allclose(-m.actuator_biasprm[ids, 1], G1.kp * env.kp_scale[0])
+    env.close()
+
+
+def test_pushes_change_the_root_velocity_by_at_most_the_push(lib):
+    a = TrackingEnv(TrackingEnvConfig(num_envs=1, nthread=1, seed=4), lib)
+    b = TrackingEnv(TrackingEnvConfig(num_envs=1, nthread=1, seed=4), lib)
+    b.load_state_dict(a.state_dict())
+    a.next_push[0], b.next_push[0] = 0.0, np.inf  # a is pushed on this step, b is not
+    act = np.zeros((1, 23))
+    a.step(act)
+    b.step(act)
+    dv = a.batch.datas[0].qvel[0:2] - b.batch.datas[0].qvel[0:2]
+    assert 0.01 < np.abs(dv).max() < 0.5 + 0.1  # x and y each U(-0.5, 0.5), then 20 ms of physics
+    assert a.next_push[0] == pytest.approx(8.0)
+    a.close()
+    b.close()

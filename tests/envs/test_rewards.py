@@ -1,0 +1,125 @@
+"""Each reward term against a hand computation on a constructed state (one environment)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sim.g1_facts import G1, JOINT_ORDER
+from train.envs import rewards as rw
+from train.envs.config import REWARD_TERMS, RewardConfig
+
+C = RewardConfig()
+J = JOINT_ORDER.index
+KNEE, WAIST, L_ANKLE_P = J("left_knee_joint"), J("waist_yaw_joint"), J("left_ankle_pitch_joint")
+
+
+def state() -> rw.RewardInputs:
+    """Everything on the reference except the offsets each test reads."""
+    q = G1.home_q.copy()
+    q[KNEE] += 0.2  # 0.2 rad off the reference
+    q[WAIST] += 0.1
+    ref_q = G1.home_q.copy()
+    dq = np.zeros(23)
+    dq[KNEE] = 1.0
+    kp = np.zeros((12, 3))
+    ref_kp = np.zeros((12, 3))
+    kp[2] = [0.1, 0.0, 0.0]  # left foot 10 cm off
+    kp[7] = [0.0, 0.3, 0.4]  # left elbow 50 cm off
+    tau = np.zeros(23)
+    tau[KNEE] = 0.95 * G1.effort_limit[KNEE]
+    act = np.zeros(23)
+    act[L_ANKLE_P] = 2.0
+    act[0] = 1.0
+    ff = np.array([[0.0, 0.0, 601.5], [300.0, 0.0, 50.0]])  # 1st: |F| 601.5 N; 2nd stumbles
+    return rw.RewardInputs(
+        root_lin_vel=np.array([[1.0, 0.0, 0.0]]), ref_root_lin_vel=np.array([[0.5, 0.5, 0.0]]),
+        root_ang_vel=np.array([[0.0, 0.0, 1.0]]), ref_root_ang_vel=np.zeros((1, 3)),
+        keybody_pos=kp[None], ref_keybody_pos=ref_kp[None],
+        q=q[None], dq=dq[None], dq_prev=np.zeros((1, 23)), ref_q=ref_q[None],
+        ref_dq=np.zeros((1, 23)), tau=tau[None], action=act[None],
+        action_prev=np.zeros((1, 23)), foot_force=ff[None],
+        air_time=np.array([[0.45, 0.1]]), touchdown=np.array([[True, False]]),
+        ref_foot_contact=np.array([[True, True]]), terminated=np.array([True]), dt=0.02,
+    )  # fmt: skip
+
+
+def _soft(j: int) -> tuple[float, float]:
+    lo, hi = G1.q_lower[j], G1.q_upper[j]
+    mid, half = (lo + hi) / 2, (hi - lo) / 2
+    return mid - 0.95 * half, mid + 0.95 * half
+
+
+HAND = {
+    # |v - v^|^2 = 0.5^2 + 0.5^2 = 0.5; sigma 0.5
+    "root_vel": math.exp(-0.5 / 0.25),
+    # u(v) = (1, 0); u(v^) = (0.5, 0.5)/|.| = (0.7071, 0.7071); |du|^2 = 2 - 2 cos 45
+    "root_vel_dir": math.exp(-(2 - 2 * math.cos(math.pi / 4)) / 1.0),
+    "root_ang_vel": math.exp(-1.0 / 1.0),
+    # mean over 12 bodies of squared distance: (0.01 + 0.25) / 12; sigma 0.3
+    "keypoint_pos": math.exp(-(0.26 / 12) / 0.09),
+    # feet (bodies 2 and 5): (0.01 + 0) / 2; sigma 0.2
+    "feet_pos": math.exp(-(0.005) / 0.04),
+    # mean over 23 joints: (0.04 + 0.01) / 23; sigma 0.3
+    "joint_pos": math.exp(-(0.05 / 23) / 0.09),
+    # (1^2) / 23; sigma 2
+    "joint_vel": math.exp(-(1 / 23) / 4.0),
+    "torque_limits": 0.95 - 0.9,
+    "termination": 1.0,
+    "dof_acc": (1.0 / 0.02) ** 2,
+    "dof_error": 0.2**2 + 0.1**2,
+    "action_rate": 2.0**2 + 1.0**2,
+    # reference moves at 0.707 m/s > 0.1: gate open; left touches down after 0.45 s
+    "feet_air_time": 0.45 - 0.25,
+    "feet_contact_force": 601.5 - 500.0,  # 2nd: |F| = 304 N < 500
+    "stumble": 1.0,
+    "waist_error": 0.1**2,
+    "ankle_action": 2.0**2,
+}
+
+
+@pytest.mark.parametrize("term", sorted(HAND))
+def test_term_matches_hand_computation(term):
+    got = rw.TERMS[term](state(), C)
+    assert got.shape == (1,)
+    assert got[0] == pytest.approx(HAND[term], rel=1e-9, abs=1e-12)
+
+
+def test_joint_limits_term():
+    x = state()
+    lo, hi = _soft(KNEE)
+    x.q[0, KNEE] = hi + 0.03
+    x.q[0, 0] = _soft(0)[0] - 0.02
+    assert rw.joint_limits(x, C)[0] == pytest.approx(0.05, abs=1e-12)
+    assert rw.joint_limits(state(), C)[0] == 0.0  # home and +0.2 are inside
+
+
+def test_air_time_gate_closed_for_a_standing_reference():
+    x = state()
+    x.ref_root_lin_vel[:] = 0.0
+    assert rw.feet_air_time(x, C)[0] == 0.0
+    x.ref_foot_contact[0, 1] = False  # the reference lifts a foot: paid again
+    assert rw.feet_air_time(x, C)[0] == pytest.approx(0.2)
+
+
+def test_total_is_dt_times_weighted_sum():
+    total, terms = rw.compute(state(), C)
+    assert set(terms) == set(REWARD_TERMS)
+    w = C.weights()
+    want = 0.02 * sum(w[k] * float(v[0]) for k, v in terms.items())
+    assert total[0] == pytest.approx(want)
+    assert w["termination"] == -200 and w["feet_pos"] == 12 and w["dof_acc"] == -3e-7
+
+
+def test_perfect_tracking_scores_one():
+    x = state()
+    x.q[:] = x.ref_q
+    x.dq[:] = 0
+    x.keybody_pos[:] = x.ref_keybody_pos
+    x.root_lin_vel[:] = x.ref_root_lin_vel
+    x.root_ang_vel[:] = x.ref_root_ang_vel
+    for k in ("root_vel", "root_vel_dir", "root_ang_vel", "keypoint_pos", "feet_pos",
+              "joint_pos", "joint_vel"):  # fmt: skip
+        assert rw.TERMS[k](x, C)[0] == pytest.approx(1.0)

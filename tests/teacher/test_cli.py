@@ -1,0 +1,53 @@
+"""``rgd train teacher`` as a user runs it: help, a run, SIGTERM, --resume."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import time
+
+from tests.conftest import rgd_exe, wait_for
+
+
+def test_help_shows_the_config_descriptions():
+    r = subprocess.run([*rgd_exe(), "train", "teacher", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0
+    assert "Data folder" in r.stdout and "--resume" in r.stdout
+
+
+def test_sigterm_checkpoints_and_resume_continues(dataset, tmp_path):
+    out = tmp_path / "run"
+    args = [*rgd_exe(), "train", "teacher", "--data", str(dataset), "--preset", "quick",
+            "--out", str(out), "--quiet"]  # fmt: skip
+    p = subprocess.Popen([*args, "--stage1-iters", "500"], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        latest = out / "checkpoints" / "latest.json"
+        assert wait_for(latest.is_file, timeout=300, step=0.2), "no checkpoint written"
+        time.sleep(0.5)
+        p.send_signal(signal.SIGTERM)
+        stdout, stderr = p.communicate(timeout=300)
+    finally:
+        p.kill()
+    assert p.returncode == 0, stderr
+    assert "interrupted" in stdout
+    stopped = json.loads(latest.read_text())["iteration"]
+    assert 2 <= stopped < 500
+    rows = (out / "metrics.jsonl").read_text().splitlines()
+    assert json.loads(rows[-1])["iteration"] == stopped
+    r = subprocess.run([*args, "--resume", "--stage1-iters", str(stopped + 1),
+                        "--stage2-iters", "0"], capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert f"finished at iteration {stopped + 1}:" in r.stdout
+    rows = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert rows[-1]["iteration"] == stopped + 1
+
+
+def test_resume_without_a_checkpoint_is_a_clear_error(dataset, tmp_path):
+    r = subprocess.run(
+        [*rgd_exe(), "train", "teacher", "--data", str(dataset), "--preset", "quick",
+         "--out", str(tmp_path / "none"), "--resume", "--quiet"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert r.returncode == 2 and "no checkpoint" in r.stderr

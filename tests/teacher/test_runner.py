@@ -1,0 +1,100 @@
+"""The training loop: resume continues exactly, NaN stops with where it happened, the run
+folder holds what it promises."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from tests.teacher.conftest import quick_config
+from train.teacher.dist import Dist
+from train.teacher.runner import TeacherTrainer, TrainingStopped, run_train_teacher
+
+NONDET = ("perf/",)  # wall-clock rates
+
+
+def _same_rows(a: dict, b: dict) -> None:
+    keys = [k for k in a if not k.startswith(NONDET)]
+    assert keys == [k for k in b if not k.startswith(NONDET)]
+    for k in keys:
+        assert a[k] == b[k], k
+
+
+def _same_params(a: TeacherTrainer, b: TeacherTrainer) -> None:
+    sa, sb = a.policy.state_dict(), b.policy.state_dict()
+    for k in sa:
+        assert torch.equal(sa[k], sb[k]), k
+
+
+def test_resume_gives_the_same_next_iteration(dataset, tmp_path):
+    kw = {"stage1_iters": 2, "stage2_iters": 2, "eval_every": 0, "save_every": 100}
+    straight = TeacherTrainer(quick_config(dataset, tmp_path / "a", **kw), Dist())
+    rows_a = [straight.iterate() for _ in range(2)]
+    straight.maybe_filter()  # stage 1 -> filter -> general teacher
+    rows_a.append(straight.iterate())
+
+    first = TeacherTrainer(quick_config(dataset, tmp_path / "b", **kw), Dist())
+    for _ in range(2):
+        first.iterate()
+    first.save()
+    first.close()
+    resumed = TeacherTrainer(quick_config(dataset, tmp_path / "b", **kw), Dist(), resume=True)
+    assert resumed.iteration == 2
+    resumed.maybe_filter()
+    row = resumed.iterate()
+    _same_rows(rows_a[2], row)
+    _same_params(straight, resumed)
+    assert row["stage"] == "general"
+    straight.close()
+    resumed.close()
+
+
+def test_nan_stops_naming_iteration_and_env_and_keeps_the_checkpoint(dataset, tmp_path):
+    tr = TeacherTrainer(quick_config(dataset, tmp_path, eval_every=0), Dist())
+    tr.iterate()
+    tr.save()
+    tr.env.obs[5, 3] = float("nan")  # a corrupted observation of env 5
+    with pytest.raises(TrainingStopped) as e:
+        tr.iterate()
+    msg = str(e.value)
+    assert "iteration 1, step 0, environment 5" in msg and "ckpt_000001.pt" in msg
+    assert "non-finite observation" in msg
+    latest = json.loads((tmp_path / "checkpoints" / "latest.json").read_text())
+    assert latest["iteration"] == 1
+    tr.close()
+
+
+def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_path):
+    cfg = quick_config(dataset, tmp_path, stage1_iters=2, stage2_iters=1, eval_every=3)
+    res = run_train_teacher(cfg)
+    assert res["status"] == "finished" and res["iteration"] == 3 and res["stage"] == "general"
+    assert json.loads((tmp_path / "config.json").read_text())["stage1_iters"] == 2
+    rows = [json.loads(x) for x in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows] == [1, 2, 3]
+    for key in ("reward/feet_pos", "reward/termination", "cas/max_weight",
+                "curriculum/threshold_m", "perf/env_steps_per_s", "loss/value"):  # fmt: skip
+        assert key in rows[0], key
+    assert "eval/success" in rows[-1] and "eval/e_mpkpe" in rows[-1]
+    filt = json.loads((tmp_path / "filter.json").read_text())
+    assert filt["clips"] == 3 and filt["threshold"] == 0.6
+    assert all({"e_key", "e_dof", "e", "kept"} <= set(r) for r in filt["all"])
+    assert (tmp_path / "teacher.pt").is_file()
+    assert list((tmp_path / "tb").iterdir())
+    from train.teacher.curves import load_rows, plot, table
+
+    assert plot(tmp_path).stat().st_size > 1000
+    assert table(load_rows(tmp_path), every=2).count("\n") == 2
+
+
+def test_load_teacher_from_run_and_checkpoint(dataset, tmp_path):
+    from train.teacher.checkpoint import load_teacher
+
+    cfg = quick_config(dataset, tmp_path, stage1_iters=2, stage2_iters=0, eval_every=0)
+    run_train_teacher(cfg)
+    final, env = load_teacher(tmp_path)
+    ckpt, _ = load_teacher(tmp_path / "checkpoints" / "ckpt_000002.pt")
+    assert env["num_envs"] == cfg.env.num_envs
+    x = torch.randn(4, final.cfg.obs_dim)
+    assert torch.equal(final(x), ckpt(x))

@@ -1,0 +1,127 @@
+"""The reference motions an environment tracks, flattened into arrays for batched lookup.
+
+``MotionLibrary.from_dir`` loads ``G1Motion`` files (``rgd data build``'s ``OUT/g1/*.npz``, a
+split list of it, or any folder of them); every file is validated on load and a malformed one
+or one that violates the joint limits raises ``MotionFileError`` naming the file. Velocities
+the files do not store (root linear velocity in the world, root angular velocity in the pelvis
+frame, the convention of MuJoCo's free joint) are differentiated here once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from train.data.g1_motion import G1_MOTION_FPS, G1Motion, MotionFileError
+from train.envs.geometry import angular_velocity_local, linear_velocity, rpy
+
+G1_DIR = "g1"
+
+
+def motion_paths(data: str | Path, split: str | None = None) -> list[Path]:
+    """The motion files of a data folder: ``DATA/g1/<split>.txt`` names if a split is given
+    and listed, else every ``*.npz`` of ``DATA/g1/`` (or of ``DATA`` itself)."""
+    root = Path(data)
+    g1 = root / G1_DIR if (root / G1_DIR).is_dir() else root
+    if not g1.is_dir():
+        raise FileNotFoundError(f"{root}: no such motion folder")
+    listing = g1 / f"{split}.txt" if split else None
+    if listing is not None and listing.is_file():
+        names = [n.strip() for n in listing.read_text().splitlines() if n.strip()]
+        paths = [g1 / f"{n}.npz" for n in names]
+        missing = [str(p) for p in paths if not p.is_file()]
+        if missing:
+            raise MotionFileError(f"{listing}: lists missing motion files {missing[:3]}")
+        return paths
+    paths = sorted(p for p in g1.glob("*.npz") if not p.name.endswith(".tmp.npz"))
+    if not paths:
+        raise FileNotFoundError(f"{g1}: no reference motions (*.npz)")
+    return paths
+
+
+@dataclass
+class MotionLibrary:
+    """All clips concatenated: per-frame arrays of length F and per-clip offsets."""
+
+    names: list[str]
+    families: list[str]
+    start: np.ndarray  # (C,) first global frame of each clip
+    length: np.ndarray  # (C,) frames per clip
+    fps: float
+    root_pos: np.ndarray  # (F, 3) world
+    root_quat: np.ndarray  # (F, 4)
+    root_lin_vel: np.ndarray  # (F, 3) world
+    root_ang_vel: np.ndarray  # (F, 3) pelvis frame
+    root_rpy: np.ndarray  # (F, 3)
+    joint_pos: np.ndarray  # (F, 23)
+    joint_vel: np.ndarray  # (F, 23)
+    keybody_pos: np.ndarray  # (F, 12, 3) world
+    foot_contact: np.ndarray  # (F, 2) bool
+    heading0: np.ndarray  # (C,) yaw of each clip's first frame
+
+    @property
+    def num_clips(self) -> int:
+        return len(self.names)
+
+    @property
+    def duration_s(self) -> np.ndarray:
+        return self.length / self.fps
+
+    @classmethod
+    def from_motions(cls, motions: list[G1Motion]) -> MotionLibrary:
+        if not motions:
+            raise ValueError("no reference motions")
+        for m in motions:
+            if abs(m.fps - G1_MOTION_FPS) > 1e-6:
+                raise MotionFileError(f"{m.name}: {m.fps} fps, the envs need {G1_MOTION_FPS}")
+        dt = 1.0 / G1_MOTION_FPS
+        cat = lambda f: np.concatenate([f(m) for m in motions])  # noqa: E731
+        length = np.array([m.num_frames for m in motions])
+        quat = cat(lambda m: m.root_quat / np.linalg.norm(m.root_quat, axis=1, keepdims=True))
+        return cls(
+            names=[m.name for m in motions],
+            families=[str(m.meta.get("family", m.name.rsplit("_", 1)[0])) for m in motions],
+            start=np.concatenate([[0], np.cumsum(length)[:-1]]),
+            length=length,
+            fps=G1_MOTION_FPS,
+            root_pos=cat(lambda m: m.root_pos),
+            root_quat=quat,
+            root_lin_vel=cat(lambda m: linear_velocity(m.root_pos, dt)),
+            root_ang_vel=cat(lambda m: angular_velocity_local(m.root_quat, dt)),
+            root_rpy=rpy(quat),
+            joint_pos=cat(lambda m: m.joint_pos),
+            joint_vel=cat(lambda m: m.joint_vel),
+            keybody_pos=cat(lambda m: m.keybody_pos),
+            foot_contact=cat(lambda m: m.foot_contact.astype(bool)),
+            heading0=np.array([rpy(m.root_quat[0])[2] for m in motions]),
+        )
+
+    @classmethod
+    def from_dir(
+        cls, data: str | Path, split: str | None = None, max_clips: int | None = None
+    ) -> MotionLibrary:
+        paths = motion_paths(data, split)[:max_clips]
+        return cls.from_motions([G1Motion.load(p) for p in paths])
+
+    def subset(self, keep: list[int]) -> MotionLibrary:
+        """The library of the clips ``keep`` (e.g. those the error filter kept)."""
+        frames = np.concatenate(
+            [np.arange(self.start[c], self.start[c] + self.length[c]) for c in keep]
+        )
+        length = self.length[keep]
+        per_frame = {
+            k: getattr(self, k)[frames]
+            for k in ("root_pos", "root_quat", "root_lin_vel", "root_ang_vel", "root_rpy",
+                      "joint_pos", "joint_vel", "keybody_pos", "foot_contact")
+        }  # fmt: skip
+        return MotionLibrary(
+            names=[self.names[c] for c in keep],
+            families=[self.families[c] for c in keep],
+            start=np.concatenate([[0], np.cumsum(length)[:-1]]),
+            length=length,
+            fps=self.fps,
+            heading0=self.heading0[keep],
+            **per_frame,
+        )

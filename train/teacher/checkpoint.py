@@ -1,0 +1,96 @@
+"""Checkpoints of a teacher run: written atomically, the newest named by ``latest.json``.
+
+``ckpt_<it>.pt`` holds what all ranks share (networks with their normalizers, optimizer, lr,
+stage, kept clips, curriculum); ``ckpt_<it>.rank<r>.pt`` what each rank owns (its environments'
+full state, its RNGs), so ``--resume`` continues exactly where the run stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import torch
+
+LATEST = "latest.json"
+
+
+def _atomic_save(obj, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def shared_path(ckpt_dir: Path, it: int) -> Path:
+    return ckpt_dir / f"ckpt_{it:06d}.pt"
+
+
+def rank_path(ckpt_dir: Path, it: int, rank: int) -> Path:
+    return ckpt_dir / f"ckpt_{it:06d}.rank{rank}.pt"
+
+
+def save_rank(ckpt_dir: Path, it: int, rank: int, state: dict) -> None:
+    ckpt_dir.mkdir(parents=True, exist_ok=True)
+    _atomic_save(state, rank_path(ckpt_dir, it, rank))
+
+
+def save_shared(ckpt_dir: Path, it: int, state: dict, world: int, keep: int) -> Path:
+    """Rank 0, after every rank saved its part: the shared file, then the pointer."""
+    p = shared_path(ckpt_dir, it)
+    _atomic_save(state, p)
+    tmp = ckpt_dir / f".{LATEST}.tmp"
+    tmp.write_text(json.dumps({"iteration": it, "file": p.name, "world": world}) + "\n")
+    os.replace(tmp, ckpt_dir / LATEST)
+    _prune(ckpt_dir, keep)
+    return p
+
+
+def _prune(ckpt_dir: Path, keep: int) -> None:
+    its = sorted(int(p.stem.split("_")[1]) for p in ckpt_dir.glob("ckpt_*.pt") if "." not in p.stem)
+    for it in its[:-keep]:
+        for p in ckpt_dir.glob(f"ckpt_{it:06d}*.pt"):
+            p.unlink(missing_ok=True)
+
+
+def latest(ckpt_dir: Path) -> dict | None:
+    p = ckpt_dir / LATEST
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
+def load(ckpt_dir: Path, rank: int) -> tuple[dict, dict]:
+    """(shared, this rank's) state of the newest checkpoint."""
+    info = latest(ckpt_dir)
+    if info is None:
+        raise FileNotFoundError(f"{ckpt_dir}: no checkpoint to resume from")
+    it = int(info["iteration"])
+    shared = torch.load(shared_path(ckpt_dir, it), weights_only=False)
+    mine = torch.load(rank_path(ckpt_dir, it, rank), weights_only=False)
+    return shared, mine
+
+
+def load_teacher(path: str | Path):
+    """The teacher networks (normalizers included) from ``teacher.pt``, a shared checkpoint
+    file, or a run folder (its ``teacher.pt``, else its newest checkpoint); for DAgger
+    labelling and evaluation. Returns ``(policy, env_config_dict_or_None)``."""
+    from policies.config import TeacherConfig
+    from policies.teacher import TeacherActorCritic
+
+    p = Path(path)
+    if p.is_dir():
+        info = latest(p / "checkpoints")
+        if (p / "teacher.pt").is_file():
+            p = p / "teacher.pt"
+        elif info is not None:
+            p = p / "checkpoints" / info["file"]
+        else:
+            raise FileNotFoundError(f"{path}: no teacher.pt and no checkpoint")
+    blob = torch.load(p, weights_only=False)
+    if "state_dict" in blob:  # teacher.pt
+        net, state, env = blob["net"], blob["state_dict"], blob.get("env")
+    else:  # shared checkpoint
+        net, state, env = blob["config"]["net"], blob["policy"], blob["config"]["env"]
+    policy = TeacherActorCritic(TeacherConfig.model_validate(net))
+    policy.load_state_dict(state)
+    policy.eval()
+    return policy, env
