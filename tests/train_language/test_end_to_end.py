@@ -1,0 +1,130 @@
+"""Quick end to end on the tiny library: autoencoder -> generator -> evaluator -> evaluation
+-> artifact, loaded with the daemon's loader."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from tests.train_language.conftest import FAMILIES, small
+from train.language.autoencoder import run_train_autoencoder
+from train.language.data import load_data
+from train.language.evaluator import run_train_evaluator
+from train.language.generation_eval import markdown, run_eval_generation
+from train.language.generator import run_train_generator
+
+STEPS = 40
+
+
+def _losses(run) -> list[float]:
+    rows = [json.loads(x) for x in (run / "train_log.jsonl").read_text().splitlines()]
+    return [r["train/loss"] for r in rows if "train/loss" in r]
+
+
+@pytest.fixture(scope="module")
+def runs(tiny_data, tmp_path_factory):
+    root = tmp_path_factory.mktemp("lang")
+    kw = {"steps": STEPS, "batch_size": 8, "val_every": STEPS}
+    ae = run_train_autoencoder(small("train.autoencoder", root / "ae", tiny_data, **kw,
+                                     window_frames=32))  # fmt: skip
+    gen = run_train_generator(small("train.generator", root / "gen", tiny_data, **kw,
+                                    autoencoder=str(root / "ae")))  # fmt: skip
+    ev = run_train_evaluator(small("train.evaluator", root / "ev", tiny_data, **kw))
+    return root, {"ae": ae, "gen": gen, "ev": ev}
+
+
+def test_each_stage_trains(runs):
+    root, res = runs
+    for name in ("ae", "gen", "ev"):
+        assert res[name]["status"] == "done" and res[name]["step"] == STEPS
+        loss = _losses(root / name)
+        assert len(loss) == STEPS and np.mean(loss[:10]) > np.mean(loss[-10:]), name
+        assert (root / name / "model.pt").is_file() and (root / name / "config.json").is_file()
+        assert any((root / name / "tb").iterdir())  # TensorBoard events
+    assert res["ae"]["val"]["val/joint_err_m"] < 0.5
+    log = [json.loads(x) for x in (root / "gen" / "train_log.jsonl").read_text().splitlines()]
+    assert any("perf/text_captions_per_s" in r for r in log)  # cache throughput is logged
+    assert all(r["perf/train_samples_per_s"] > 0 for r in log if "train/loss" in r)
+
+
+@pytest.fixture(scope="module")
+def evaluation(runs):
+    import train.language.config  # noqa: F401
+    from rgd.config import preset
+
+    root, _ = runs
+    cfg = preset("eval.generation", "quick", generator=str(root / "gen"),
+                 evaluator=str(root / "ev"), mm_texts=4)  # fmt: skip
+    return run_eval_generation(cfg)
+
+
+def test_evaluation_reports_both_rows(evaluation, runs):
+    root, _ = runs
+    saved = json.loads((root / "gen" / "eval" / "generation_eval.json").read_text())
+    for row in ("ground_truth", "reconstruction", "generator"):
+        for m in ("r_precision_top1", "r_precision_top3", "fid", "mm_dist", "diversity"):
+            v = saved[row][m]
+            assert math.isfinite(v) and len(saved[row]["replications"][m]) == 2, (row, m)
+            assert math.isfinite(saved[row]["ci95"][m])
+        assert 0.0 <= saved[row]["r_precision_top1"] <= saved[row]["r_precision_top3"] <= 1.0
+    assert saved["generator"]["multimodality"] >= 0.0
+    fams = {c.family for c in load_data(Path(saved["data"])).split("test")}
+    assert set(saved["families"]) == fams and set(FAMILIES) <= fams  # + mirrored families
+    gz = saved["generalization"]
+    assert gz["leaked_into_training"] == [] and gz["prompts"] > 10
+    assert {it["family"] for it in gz["items"]} <= fams
+    assert 0.0 <= gz["accuracy"] <= 1.0
+    table = markdown(saved)
+    assert "| Ground Truth |" in table and "| rgd generator |" in table
+    assert (root / "gen" / "eval" / "generation_eval.md").read_text() == table
+
+
+def test_gallery_renders_decoded_skeletons(tiny_data, tmp_path):
+    import imageio.v3 as iio
+
+    from train.data.features import features_to_joints
+    from train.language.render import render_pair
+
+    clip = load_data(tiny_data).split("test")[0]
+    joints = features_to_joints(clip.features[:12])
+    p = render_pair(joints, joints[::-1], clip.captions[0], tmp_path / "g.mp4")
+    frames = iio.imread(p)
+    assert frames.shape == (12, 360, 640, 3) and frames.std() > 1.0
+
+
+def test_export_and_load_with_the_daemons_loader(evaluation, runs, tmp_path):
+    from policies.artifact import load_artifact
+    from train.language.export import run_export_language
+    from train.language.models import load_generator
+
+    root, _ = runs
+    art = run_export_language(root / "gen", tmp_path / "art", student_preset="quick")
+    m = json.loads((art / "manifest.json").read_text())
+    assert "untrained placeholder" in m["training_config"]["student"]
+    g = m["metrics"]["generation"]
+    assert g["generator"]["r_precision_top3"]["mean"] == evaluation["generator"]["r_precision_top3"]
+    loaded = load_artifact(art)
+    text = "a person waves their right hand"
+    tokens = loaded.generator.generate(text, 2.0, seed=3)
+    assert tokens.shape == (10, 64) and loaded.decoder.decode(tokens).shape == (40, 263)
+    gen, _, _ = load_generator(root / "gen")  # the artifact holds the trained weights
+    f = loaded.generator.encoder.encode(text)
+    eager = gen.sample(f.pooled[None], f.tokens[None], f.mask[None], 10, seed=3)
+    assert torch.allclose(torch.from_numpy(tokens), eager, atol=1e-4)
+
+
+def test_export_refuses_another_frame_rate(runs, tmp_path):
+    from policies.export import ExportError
+    from train.language.export import run_export_language
+
+    root, _ = runs
+    st = torch.load(root / "gen" / "model.pt", weights_only=False)
+    (tmp_path / "g30").mkdir()
+    torch.save({**st, "fps": 30.0}, tmp_path / "g30" / "model.pt")
+    with pytest.raises(ExportError, match="30.0 fps"):
+        run_export_language(tmp_path / "g30", tmp_path / "art")
