@@ -38,6 +38,22 @@ def _commit() -> str:
     return r.stdout.strip() or "unknown"
 
 
+def _soak_table(soak: dict) -> list[str]:
+    """Loop lateness per minute of the soak, and its memory at start and end."""
+    out = [
+        "",
+        f"Soak: {soak['ticks']} ticks, {soak['missed_deadlines']} missed deadlines, RSS "
+        f"{soak['rss_mb_start']} -> {soak['rss_mb_end']} MB ({soak['rss_growth_pct']:+.2f}% "
+        f"after warm-up), prompts {soak['prompt_outcomes']}, faults {soak['faults'] or 'none'}.",
+        "",
+        "| minute | lateness p50 (ms) | p99 (ms) | max (ms) |",
+        "|---|---|---|---|",
+    ]
+    for m in soak["jitter_per_minute"]:
+        out.append(f"| {m['minute']} | {m['p50_ms']} | {m['p99_ms']} | {m['max_ms']} |")
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--soak-minutes", type=float, default=30.0)
@@ -51,6 +67,7 @@ def main() -> None:
             "RGD_FAULT_REPORT": str(report),
             "RGD_SOAK_MINUTES": str(a.soak_minutes),
             "RGD_FUZZ_EXAMPLES": str(a.fuzz_examples),
+            "RGD_SOAK_JSON": str(Path(tmp) / "soak.json"),
         }
         t0 = time.monotonic()
         r = subprocess.run(
@@ -61,6 +78,8 @@ def main() -> None:
         )
         wall = time.monotonic() - t0
         rows = [json.loads(x) for x in report.read_text().splitlines()] if report.exists() else []
+        soak_path = Path(tmp) / "soak.json"
+        soak = json.loads(soak_path.read_text()) if soak_path.exists() else None
     summary = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else "no output"
     lines = [
         f"Produced by `python bench/reliability_report.py --soak-minutes {a.soak_minutes:g} "
@@ -79,6 +98,8 @@ def main() -> None:
             else f"{row['seconds']:.1f} s"
         )
         lines.append(f"| {row['case']} | {row['outcome']} | {t} |")
+    if soak:
+        lines += _soak_table(soak)
     text = "\n".join(lines) + "\n"
     print(text)
     if r.returncode != 0:

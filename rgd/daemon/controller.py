@@ -76,6 +76,21 @@ class ControlSpec:
         )
 
 
+def token_index(elapsed: float, token_hz: float) -> int:
+    """The token covering ``elapsed`` seconds of motion (token i covers [i, i+1)/hz).
+
+    The one definition of "which latent token is current": the control loop calls it, and
+    the student's training (``train.student.latents``) imports it."""
+    return int(math.floor(max(0.0, elapsed) * token_hz + 1e-9))
+
+
+def token_slot(elapsed: float, token_hz: float, n: int, loop: bool = False) -> int:
+    """Row of an ``n``-token sequence used at ``elapsed`` s: looped (the idle latent) or held
+    at the last token once the motion's tokens are used up."""
+    i = token_index(elapsed, token_hz)
+    return i % n if loop else min(i, n - 1)
+
+
 @dataclass
 class Motion:
     """A latent token sequence being executed (tokens may still be streaming in)."""
@@ -97,19 +112,13 @@ class Motion:
         self.tokens = np.concatenate([self.tokens, np.asarray(chunk, np.float32)], axis=0)
 
     def index(self, elapsed: float, token_hz: float) -> int:
-        """The token covering ``elapsed`` seconds of motion (token i covers [i, i+1)/hz)."""
-        return int(math.floor(max(0.0, elapsed) * token_hz + 1e-9))
+        return token_index(elapsed, token_hz)
 
     def token(self, elapsed: float, token_hz: float) -> np.ndarray:
-        i = self.index(elapsed, token_hz)
         n = len(self.tokens)
-        if self.loop:
-            return self.tokens[i % n]
-        if i >= n:
-            if not self.done:
-                self.underruns += 1
-            i = n - 1
-        return self.tokens[i]
+        if not self.loop and token_index(elapsed, token_hz) >= n and not self.done:
+            self.underruns += 1
+        return self.tokens[token_slot(elapsed, token_hz, n, self.loop)]
 
     def finished(self, elapsed: float, token_hz: float) -> bool:
         return self.done and not self.loop and elapsed >= len(self.tokens) / token_hz

@@ -3,7 +3,9 @@ every few seconds."""
 
 from __future__ import annotations
 
+import json
 import os
+from pathlib import Path
 
 import pytest
 
@@ -22,8 +24,11 @@ def test_soak(lcm_netns, random_artifacts):
     record(
         f"soak {minutes:g} min",
         f"{r['prompts_ok']} prompts finished, faults {r['faults']}, "
-        f"RSS growth {r['rss_growth_pct']:.1f}%, {r['missed_deadlines']} missed deadlines",
+        f"RSS growth {r['rss_growth_pct']:.1f}%, {r['missed_deadlines']} missed deadlines, "
+        f"jitter p99 {r['jitter_p99_ms']} ms",
     )
+    if out := os.environ.get("RGD_SOAK_JSON"):
+        Path(out).write_text(json.dumps(r, indent=1))
     assert r["faults"] == [], r["faults"]
     assert r["final_state"] == "IDLE"
     assert r["prompts_sent"] >= minutes * 60 / 4 - 1

@@ -1,0 +1,72 @@
+"""``rgd eval tracking``: tracking metrics of a student artifact, in-process or through the
+LCM stack; a thin layer over ``train.eval_tracking.runner.run_eval_tracking``."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+
+from rgd.cli.app import fail
+from rgd.cli.eval_group import eval_app
+from train.eval_tracking.config import EvalTrackingConfig
+
+_H = EvalTrackingConfig.help
+
+
+@eval_app.command("tracking")
+def tracking_cmd(
+    artifacts: Annotated[str, typer.Option(help=_H("artifacts"))],
+    data: Annotated[str | None, typer.Option(help=_H("data"))] = None,
+    split: Annotated[str | None, typer.Option(help=_H("split"))] = None,
+    through_lcm: Annotated[bool, typer.Option("--through-lcm", help=_H("through_lcm"))] = False,
+    clips: Annotated[int | None, typer.Option(help=_H("clips"))] = None,
+    json_path: Annotated[str | None, typer.Option("--json", help=_H("json_path"))] = None,
+    video_dir: Annotated[str | None, typer.Option(help=_H("video_dir"))] = None,
+    latents: Annotated[str | None, typer.Option(help=_H("latents"))] = None,
+    autoencoder: Annotated[str | None, typer.Option(help=_H("autoencoder"))] = None,
+    preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
+    seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
+    gantry: Annotated[bool, typer.Option("--gantry", help=_H("gantry"))] = False,
+    lcm_url: Annotated[str | None, typer.Option(help=_H("lcm_url"))] = None,
+    log_dir: Annotated[str | None, typer.Option(help=_H("log_dir"))] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress messages.")] = False,
+) -> None:
+    """Success, E_mpjpe (rad) and E_mpkpe (m) overall and per family; JSON; MP4s."""
+    from pydantic import ValidationError
+    from rich.console import Console
+
+    import train.eval_tracking.config  # noqa: F401  (registers the presets)
+    from policies.manifest import ArtifactError
+    from rgd.config import preset as get_preset
+    from train.data.g1_motion import MotionFileError
+    from train.eval_tracking.report import table
+    from train.language.models import ModelFileError
+    from train.student.latents import LatentError
+
+    over = {"artifacts": artifacts, "data": data, "split": split, "through_lcm": through_lcm,
+            "clips": clips, "json_path": json_path, "video_dir": video_dir, "latents": latents,
+            "autoencoder": autoencoder, "seed": seed, "gantry": gantry or None,
+            "lcm_url": lcm_url, "log_dir": log_dir}  # fmt: skip
+    try:
+        cfg = get_preset(
+            "eval.tracking", preset, **{k: v for k, v in over.items() if v is not None}
+        )
+    except (KeyError, ValidationError) as e:
+        fail(f"invalid options: {e}")
+    from train.eval_tracking.runner import run_eval_tracking
+
+    err = Console(stderr=True)
+    echo = (lambda m: None) if quiet else (lambda m: err.print(m, highlight=False))
+    try:
+        res = run_eval_tracking(cfg, echo=echo)
+    except (FileNotFoundError, MotionFileError, ArtifactError, ModelFileError, LatentError) as e:
+        fail(str(e))
+    except (RuntimeError, TimeoutError) as e:
+        fail(f"tracking evaluation failed: {e}", code=1)
+    title = f"tracking: {res['artifact_name']} ({res['student']}, {res['mode']}, {res['split']})"
+    Console().print(table(res, title))
+    for tag, p in res.get("videos", {}).items():
+        typer.echo(f"video ({tag}): {p}")
+    if cfg.json_path:
+        typer.echo(f"written: {cfg.json_path}")

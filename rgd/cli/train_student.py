@@ -1,0 +1,130 @@
+"""``rgd train student``: DAgger from a trained teacher, then the artifact; a thin layer over
+``train.student.runner.run_train_student``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from rgd.cli.app import fail
+from rgd.cli.train_group import train_app
+from train.student.config import StudentTrainConfig
+
+_H = StudentTrainConfig.help
+
+
+def _num(row: dict, key: str, fmt: str = ".4f") -> str:
+    v = row.get(key)
+    return "n/a" if v is None else format(v, fmt)
+
+
+def _headline(row: dict) -> str:
+    return (
+        f"loss {_num(row, 'loss/train')} probe {_num(row, 'loss/probe_action_mse')} "
+        f"beta {_num(row, 'beta', '.2f')} fail {_num(row, 'episode/fail_rate', '.2f')} "
+        f"{_num(row, 'perf/env_steps_per_s', '.0f')} env steps/s"
+    )
+
+
+class _Bar:
+    def __init__(self) -> None:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
+
+        self.bar = Progress(
+            "[bold]student", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+            "{task.description}",
+        )  # fmt: skip
+        self.task = None
+
+    def __call__(self, it: int, total: int, row: dict) -> None:
+        if self.task is None:
+            self.task = self.bar.add_task("", total=total)
+        self.bar.update(self.task, completed=it, total=total, description=_headline(row))
+
+    def __enter__(self) -> _Bar:
+        self.bar.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.bar.stop()
+
+
+def _config(preset: str, out: Path | None, resume: bool, fields: dict) -> StudentTrainConfig:
+    from pydantic import ValidationError
+
+    from rgd.config import preset as get_preset
+
+    saved = out / "config.json" if out is not None else None
+    try:
+        if resume and saved is not None and saved.is_file():
+            # the run's own config; only the paths and the iteration count may change
+            cfg = StudentTrainConfig.load(saved)
+            keep = {k: v for k, v in fields.items()
+                    if k in ("teacher", "data", "autoencoder", "iterations")}  # fmt: skip
+            return StudentTrainConfig.model_validate({**cfg.model_dump(), **keep})
+        base = get_preset("train.student", preset)
+        net = fields.pop("kind", None)
+        merged = {**base.model_dump(), **fields}
+        if net is not None:
+            merged["net"] = {**merged["net"], "kind": net}
+        if out is not None:
+            merged["out"] = str(out)
+        return StudentTrainConfig.model_validate(merged)
+    except (KeyError, ValidationError) as e:
+        fail(f"invalid student options: {e}")
+
+
+@train_app.command("student")
+def student_cmd(
+    teacher: Annotated[str, typer.Option(help=_H("teacher"))],
+    data: Annotated[str, typer.Option(help=_H("data"))],
+    autoencoder: Annotated[str, typer.Option(help=_H("autoencoder"))],
+    generator: Annotated[str | None, typer.Option(help=_H("generator"))] = None,
+    kind: Annotated[
+        str, typer.Option(help="Student: diffusion, mlp or explicit (reference-conditioned).")
+    ] = "diffusion",
+    latents: Annotated[str | None, typer.Option(help=_H("latents"))] = None,
+    preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
+    out: Annotated[Path | None, typer.Option(help=_H("out"))] = None,
+    resume: Annotated[
+        bool, typer.Option("--resume", help="Continue the run in --out from its checkpoint.")
+    ] = False,
+    iterations: Annotated[int | None, typer.Option(help=_H("iterations"))] = None,
+    num_envs: Annotated[int | None, typer.Option(help=_H("num_envs"))] = None,
+    max_clips: Annotated[int | None, typer.Option(help=_H("max_clips"))] = None,
+    seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+) -> None:
+    """Train the deployable student by DAgger from the teacher and export RUN/artifact."""
+    import train.student.config  # noqa: F401  (registers the presets)
+    from policies.export import ExportError
+    from train.data.g1_motion import MotionFileError
+    from train.language.models import ModelFileError
+    from train.student.latents import LatentError
+    from train.student.runner import TrainingStopped, run_train_student
+
+    fields = {"teacher": teacher, "data": data, "autoencoder": autoencoder,
+              "generator": generator, "kind": kind, "latents": latents,
+              "iterations": iterations, "num_envs": num_envs, "max_clips": max_clips,
+              "seed": seed}  # fmt: skip
+    if generator is not None and latents is None:
+        fields["latents"] = "both"
+    cfg = _config(preset, out, resume, {k: v for k, v in fields.items() if v is not None})
+    try:
+        if quiet:
+            res = run_train_student(cfg, resume=resume)
+        else:
+            with _Bar() as bar:
+                res = run_train_student(cfg, resume=resume, progress=bar)
+    except (FileNotFoundError, MotionFileError, ModelFileError, LatentError, ExportError) as e:
+        fail(str(e))
+    except TrainingStopped as e:
+        fail(str(e), code=3)
+    first, last = res["first"], res["last"]
+    typer.echo(
+        f"rgd train student: {res['status']} at iteration {res['iteration']}: {_headline(last)}"
+        f" (probe action MSE {_num(first, 'loss/probe_action_mse_initial')} untrained); "
+        f"run: {res['run_dir']}; artifact: {res['artifact']}"
+    )

@@ -1,0 +1,81 @@
+"""``rgd eval tracking`` as a user runs it, in-process on untrained artifacts (and through
+the LCM stack, marked ``lcm``)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+
+import pytest
+
+from tests.conftest import rgd_exe
+
+KEYS = {"success", "e_mpjpe", "e_mpkpe", "clips", "families", "per_clip", "mode"}
+
+
+def _check(res: dict, clips: int) -> None:
+    assert set(res) >= KEYS
+    assert res["clips"] == clips == len(res["per_clip"])
+    assert 0.0 <= res["success"] <= 1.0
+    for k in ("e_mpjpe", "e_mpkpe"):
+        assert math.isfinite(res[k]) and res[k] >= 0.0
+    assert sum(f["clips"] for f in res["families"].values()) == clips
+    for row in res["per_clip"]:
+        assert row["frames"] > 0 and isinstance(row["success"], bool)
+
+
+def _eval(artifacts, data, *extra, timeout=240):
+    return subprocess.run(
+        [*rgd_exe(), "eval", "tracking", "--artifacts", artifacts, "--data", str(data),
+         "--split", "test", "--preset", "quick", *extra],
+        capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+
+
+def test_in_process_writes_well_formed_json_and_the_table(quick_artifacts, eval_data, tmp_path):
+    out = tmp_path / "out.json"
+    r = _eval(quick_artifacts, eval_data, "--json", str(out))
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads(out.read_text())
+    _check(res, 2)
+    assert res["mode"] == "in_process" and res["latents"] == "generate"
+    assert res["artifact_name"] == "random-quick" and res["split"] == "test"
+    assert set(res["families"]) == {"squat_test", "wave_test"}
+    assert "E_mpkpe" in r.stdout and "squat_test" in r.stdout and "wave_test" in r.stdout
+
+
+@pytest.mark.slow
+def test_videos_of_the_best_and_worst_clip(quick_artifacts, eval_data, tmp_path):
+    r = _eval(quick_artifacts, eval_data, "--quiet", "--video-dir", str(tmp_path / "vid"))
+    assert r.returncode == 0, r.stderr[-3000:]
+    vids = sorted(p.name for p in (tmp_path / "vid").glob("*.mp4"))
+    assert len(vids) == 2 and vids[0].startswith("best_") and vids[1].startswith("worst_")
+    assert all((tmp_path / "vid" / v).stat().st_size > 1000 for v in vids)
+
+
+def test_missing_data_is_reported(quick_artifacts, tmp_path):
+    r = subprocess.run(
+        [*rgd_exe(), "eval", "tracking", "--artifacts", quick_artifacts, "--quiet"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 2 and "pass --data" in r.stderr
+
+
+@pytest.mark.lcm
+@pytest.mark.slow
+def test_through_lcm_one_short_clip(lcm_netns, quick_artifacts, eval_data, tmp_path):
+    out = tmp_path / "lcm.json"
+    r = subprocess.run(
+        [*rgd_exe(), "eval", "tracking", "--artifacts", quick_artifacts, "--data",
+         str(eval_data), "--split", "test", "--clips", "1", "--through-lcm", "--gantry",
+         "--lcm-url", lcm_netns, "--json", str(out), "--log-dir", str(tmp_path / "logs")],
+        capture_output=True, text=True, timeout=280,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads(out.read_text())
+    _check(res, 1)
+    assert res["mode"] == "through_lcm" and res["not_run"] == {}
+    assert res["per_clip"][0]["frames"] == 60  # the 1.2 s reference at 50 Hz
+    assert res["e_mpkpe"] < 1.0  # root-relative: a robot on the gantry stays within reach
+    assert list((tmp_path / "logs").glob("session_*/rgd-*.lcmlog"))

@@ -1,0 +1,96 @@
+"""DAgger: the quick preset learns the teacher (seeded), every student kind runs through the
+same loop, --resume continues exactly, and NaN stops training at the step and env."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from tests.student.conftest import quick_student_config
+from train.student.runner import TrainingStopped, run_train_student
+
+
+def _rows(run) -> list[dict]:
+    return [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_quick_preset_reduces_imitation_loss(student_data, autoencoder_run, teacher_file,
+                                             tmp_path):  # fmt: skip
+    cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "run",
+                               export=False)  # fmt: skip
+    res = run_train_student(cfg)
+    assert res["status"] == "finished" and res["iteration"] == cfg.iterations
+    rows = _rows(tmp_path / "run")
+    assert [r["iteration"] for r in rows] == list(range(1, cfg.iterations + 1))
+    first, last = rows[0], rows[-1]
+    # the fixed probe set (states of the first rollout): untrained vs trained student
+    assert last["loss/probe_action_mse"] < 0.2 * first["loss/probe_action_mse_initial"]
+    assert last["loss/probe"] < 0.2 * first["loss/probe_initial"]
+    assert last["loss/train"] < first["loss/train"]
+    # beta annealed to 0: the student drives at the end, and still imitates on its own states
+    assert first["rollout/teacher_share"] == 1.0 and last["rollout/teacher_share"] == 0.0
+    assert last["rollout/action_mse"] < first["loss/probe_action_mse_initial"]
+    assert last["buffer/size"] == cfg.iterations * cfg.dagger.steps_per_env * cfg.num_envs
+    assert last["perf/env_steps_per_s"] > 0
+    assert (tmp_path / "run" / "student.pt").is_file()
+    assert list((tmp_path / "run" / "tb").iterdir())
+
+
+@pytest.mark.parametrize("kind", ["mlp", "explicit"])
+def test_baselines_through_the_same_loop(kind, student_data, autoencoder_run, teacher_file,
+                                         tmp_path):  # fmt: skip
+    cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / kind,
+                               iterations=3, export=False, net={"kind": kind, "width": 64,
+                               "depth": 2, "cond_width": 64, "freq_dim": 32})  # fmt: skip
+    run_train_student(cfg)
+    rows = _rows(tmp_path / kind)
+    assert rows[-1]["loss/probe_action_mse"] < 0.5 * rows[0]["loss/probe_action_mse_initial"]
+    blob = torch.load(tmp_path / kind / "student.pt", weights_only=False)
+    assert blob["net"]["kind"] == kind
+    assert blob["latent_sources"] == (["reference"] if kind == "explicit" else ["encode"])
+
+
+def test_resume_continues_exactly(student_data, autoencoder_run, teacher_file, tmp_path):
+    kw = {"export": False, "save_every": 2}
+    full = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "a",
+                                iterations=4, **kw)  # fmt: skip
+    run_train_student(full)
+    part = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "b",
+                                iterations=2, **kw)  # fmt: skip
+    run_train_student(part)
+    res = run_train_student(part.model_copy(update={"iterations": 4}), resume=True)
+    assert res["iteration"] == 4
+    a = torch.load(tmp_path / "a" / "student.pt", weights_only=False)["state_dict"]
+    b = torch.load(tmp_path / "b" / "student.pt", weights_only=False)["state_dict"]
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=k)
+    assert [r["iteration"] for r in _rows(tmp_path / "b")] == [1, 2, 3, 4]
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        run_train_student(part.model_copy(update={"out": str(tmp_path / "c")}), resume=True)
+
+
+def test_nan_stops_with_step_and_env_keeping_last_checkpoint(
+    student_data, autoencoder_run, teacher_file, tmp_path
+):
+    cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "run",
+                               iterations=2, save_every=2, export=False)  # fmt: skip
+    run_train_student(cfg)
+    ckpt = tmp_path / "run" / "checkpoints"
+    good = sorted(ckpt.glob("ckpt_*.pt"))
+    final = (tmp_path / "run" / "student.pt").stat().st_mtime_ns
+    blob = torch.load(teacher_file, weights_only=False)
+    k = next(k for k in blob["state_dict"] if k.endswith("weight"))
+    blob["state_dict"][k] = torch.full_like(blob["state_dict"][k], float("nan"))
+    bad_teacher = tmp_path / "nan_teacher.pt"
+    torch.save(blob, bad_teacher)
+    more = cfg.model_copy(update={"iterations": 4, "teacher": str(bad_teacher)})
+    with pytest.raises(TrainingStopped) as e:
+        run_train_student(more, resume=True)
+    msg = str(e.value)
+    assert "non-finite teacher action at iteration 2, rollout step 0, environment 0" in msg
+    assert "ckpt_000002.pt" in msg
+    assert sorted(ckpt.glob("ckpt_*.pt")) == good
+    assert json.loads((ckpt / "latest.json").read_text())["iteration"] == 2
+    assert (tmp_path / "run" / "student.pt").stat().st_mtime_ns == final  # not overwritten

@@ -1,0 +1,64 @@
+"""Exporting a trained student: the artifact loads as the daemon loads it, its manifest
+carries the training config, data hash and commit, and a student trained against another
+observation layout is refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from policies.artifact import load_artifact
+from policies.export import ExportError
+from policies.observation import HISTORY_DIM, LATENT_DIM
+from tests.student.conftest import quick_student_config
+from train.student.export import export_student, load_student
+from train.student.runner import data_hash, run_train_student
+
+
+@pytest.fixture(scope="module")
+def trained(student_data, autoencoder_run, teacher_file, tmp_path_factory):
+    out = tmp_path_factory.mktemp("trained") / "run"
+    cfg = quick_student_config(student_data, teacher_file, autoencoder_run, out, iterations=2)
+    res = run_train_student(cfg)
+    return out, res
+
+
+def test_artifact_manifest_and_parity(trained, student_data):
+    out, res = trained
+    assert res["artifact"] == str(out / "artifact")
+    art = load_artifact(out / "artifact", load_generator=False)
+    m = art.manifest
+    assert m.student.kind == "diffusion" and m.student.condition == "latent"
+    assert m.training_config["student"]["data"] == str(student_data)
+    assert m.training_config["iteration"] == 2
+    assert "placeholder" in m.training_config["generator"]
+    assert m.data_hash == data_hash(student_data, "train", 4) and len(m.data_hash) == 64
+    assert m.code_commit
+    # the exported student acts as the trained one (DDIM from zero noise)
+    student, _ = load_student(out / "student.pt")
+    rng = np.random.default_rng(0)
+    h = rng.standard_normal(HISTORY_DIM).astype(np.float32)
+    z = rng.standard_normal(LATENT_DIM).astype(np.float32)
+    want = student.sample(torch.from_numpy(h)[None], torch.from_numpy(z)[None],
+                          torch.zeros(1, 23), m.ddim_steps)[0].numpy()  # fmt: skip
+    np.testing.assert_allclose(art.student.act(h, z), want, rtol=1e-4, atol=1e-4)
+
+
+def test_export_refuses_a_student_of_another_observation_layout(trained, tmp_path):
+    out, _ = trained
+    blob = torch.load(out / "student.pt", weights_only=False)
+    blob["layout"] = {**blob["layout"], "history_len": 5, "history_dim": 375}
+    run = tmp_path / "other"
+    run.mkdir()
+    torch.save(blob, run / "student.pt")
+    with pytest.raises(
+        ExportError, match=r"manifest.observation: .*\['history_dim', 'history_len'\]"
+    ):
+        export_student(run)
+    assert not (run / "artifact" / "manifest.json").exists()
+    blob["layout"] = {**blob["layout"], "history_len": 10, "history_dim": 750,
+                      "proprio_terms": blob["layout"]["proprio_terms"][::-1]}  # fmt: skip
+    torch.save(blob, run / "student.pt")
+    with pytest.raises(ExportError, match="proprio_terms"):
+        export_student(run)

@@ -1,0 +1,61 @@
+"""Config of ``rgd eval tracking`` with the presets ``eval.tracking``/{quick,default,paper}."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from rgd.config import RgdConfig, register_preset
+from rgd.protocol import DEFAULT_LCM_URL
+
+
+class EvalTrackingConfig(RgdConfig):
+    """Track held-out clips with a student artifact and measure success, E_mpjpe, E_mpkpe."""
+
+    artifacts: str = Field("artifacts/default", description="Artifact directory.")
+    data: str | None = Field(
+        None, description="Data folder (default: the one the student was trained on)."
+    )
+    split: str = Field("test", description="Split list of the clips tracked.")
+    clips: int | None = Field(None, ge=1, description="Track at most this many clips.")
+    through_lcm: bool = Field(
+        False, description="Through rgd sim + rgd serve over LCM (else in-process)."
+    )
+    latents: Literal["generate", "encode"] = Field(
+        "generate",
+        description="In-process latents: from the caption through the artifact's generator "
+        "(as deployment), or encoded from the clip (needs --autoencoder).",
+    )
+    autoencoder: str | None = Field(None, description="Autoencoder run for latents=encode.")
+    json_path: str | None = Field(None, description="Write the results to this JSON.")
+    video_dir: str | None = Field(None, description="MP4s of the best and worst clip here.")
+    seed: int = Field(0, ge=0, description="Generation seed (clip k uses seed + k).")
+    max_envs: int = Field(64, ge=1, le=4096, description="In-process: envs per wave.")
+    lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (through-LCM).")
+    gantry: bool = Field(False, description="Through-LCM: hang the robot on the gantry.")
+    log_dir: str | None = Field(None, description="Through-LCM: keep the session logs here.")
+    timeout_s: float = Field(
+        120.0, gt=0.0, description="Through-LCM: give up on a start-up or prompt after this."
+    )
+
+    @model_validator(mode="after")
+    def _check(self):
+        if self.latents == "encode" and self.autoencoder is None and not self.through_lcm:
+            raise ValueError("latents 'encode' needs --autoencoder")
+        return self
+
+
+@register_preset("eval.tracking", "quick")
+def _quick() -> EvalTrackingConfig:
+    return EvalTrackingConfig(clips=2)
+
+
+@register_preset("eval.tracking", "default")
+def _default() -> EvalTrackingConfig:
+    return EvalTrackingConfig(clips=32)
+
+
+@register_preset("eval.tracking", "paper")
+def _paper() -> EvalTrackingConfig:
+    return EvalTrackingConfig(clips=None)

@@ -1,0 +1,72 @@
+"""In-process tracking with a student artifact on the batched environment.
+
+The artifact's own ``student.ts`` (its batched path) drives ``TrackingEnv`` under the
+evaluation settings the teacher is measured with (``train.teacher.evaluate``: each clip once
+from its first frame, no randomization, the ``rgd sim`` latency of 18-30 ms, no early end).
+Its inputs are what ``rgd serve`` feeds it: the 750-value history of
+``policies.observation.proprio`` steps, and the latent token the daemon's ``token_slot``
+picks for the elapsed time, from the clip's caption through the artifact's generator with
+the clip's duration (``rgd prompt "CAPTION" --duration T``), or encoded from the clip with an
+autoencoder; the explicit-reference student gets the reference targets. Its action becomes
+``q_des = home + action_scale * action`` with the manifest's home and scale.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from policies.observation import ACTION_DIM, REFERENCE_DIM
+from train.envs.config import TrackingEnvConfig
+from train.envs.motion_lib import MotionLibrary
+from train.envs.tracking_env import TrackingEnv
+from train.student.latents import ClipLatents, build_latents
+from train.teacher.evaluate import Act, record_clips
+
+
+def artifact_act(art, latents: ClipLatents | None) -> Act:
+    """Joint targets of the artifact's student for every env (zero DDIM noise)."""
+    module = art.student.module
+    explicit = art.manifest.student.condition == "reference"
+    home = np.asarray(art.manifest.home_q)
+    scale = float(art.manifest.action_scale)
+    if not explicit and latents is None:
+        raise ValueError("a latent-conditioned student needs latents")
+
+    def act(env: TrackingEnv) -> np.ndarray:
+        hist = torch.from_numpy(env.student_obs())
+        if explicit:
+            cond = env.obs[:, -REFERENCE_DIM:].astype(np.float32)
+        else:
+            cond = latents.tokens(env.clip, np.zeros(env.n, np.int64), env.frame)
+        with torch.inference_mode():
+            a = module(hist, torch.from_numpy(cond), torch.zeros(env.n, ACTION_DIM))
+        return home + scale * a.double().numpy()
+
+    return act
+
+
+def clip_latents(art, motions, cfg, data: str) -> ClipLatents | None:
+    """One token sequence per clip, made as ``cfg.latents`` says."""
+    if art.manifest.student.condition == "reference":
+        return None
+    if cfg.latents == "encode":
+        from train.language.models import load_autoencoder
+
+        ae, _ = load_autoencoder(cfg.autoencoder)
+        return build_latents(data, motions, ae, "encode")
+    seqs = []
+    for k, m in enumerate(motions):
+        text = m.captions[0] if m.captions else m.name.replace("_", " ")
+        seqs.append([np.asarray(art.generator.generate(text, m.duration_s, cfg.seed + k),
+                                np.float32)])  # fmt: skip
+    return ClipLatents(seqs, fps=50.0, sources=("generate",))
+
+
+def run_inprocess(art, lib: MotionLibrary, motions, cfg, data: str) -> dict[int, dict]:
+    """Records (``train.eval_tracking.report``) of every clip of ``lib``."""
+    latents = clip_latents(art, motions, cfg, data)
+    env_cfg = TrackingEnvConfig(residual=False, seed=cfg.seed)
+    return record_clips(
+        artifact_act(art, latents), lib, env_cfg, list(range(lib.num_clips)), cfg.max_envs
+    )

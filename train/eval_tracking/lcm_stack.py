@@ -1,0 +1,124 @@
+"""Tracking through the full stack: ``rgd serve --sim`` (``rgd sim`` with its 18-30 ms
+command latency as a child) over LCM, each clip driven from its caption and duration as
+``rgd prompt "CAPTION" --duration T`` drives it.
+
+One session (sim + daemon, ``rgd.daemon.harness.DaemonProcess``) runs clips one after the
+other while it is healthy; a session whose robot fell or faulted is stopped and the next clip
+gets a fresh one. The daemon's session log holds every message; from it, per clip: the
+``started`` event's time t0, then per reference frame k (50 Hz) the privileged sim truth
+(``G1_SIM_TRUTH``: pelvis pose, key bodies) and the measured joints (``G1_LOWSTATE``) nearest
+to t0 + k / 50 s. The reference is moved to where the robot stood at t0
+(``report.align_reference``) and compared frame by frame.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from rgd import protocol
+from rgd.daemon.client import EVENT_NAMES
+from rgd.daemon.harness import DaemonProcess, wait_prompt_end
+from rgd.daemon.replay import read_log
+from train.envs.motion_lib import MotionLibrary
+from train.eval_tracking.report import align_reference
+
+FPS = 50.0
+
+
+def _nearest(stamps: np.ndarray, t: np.ndarray) -> np.ndarray:
+    i = np.clip(np.searchsorted(stamps, t), 1, len(stamps) - 1)
+    return np.where(np.abs(stamps[i - 1] - t) <= np.abs(stamps[i] - t), i - 1, i)
+
+
+def session_records(log: Path, runs: list[dict], lib: MotionLibrary) -> dict[int, dict]:
+    """Records of the clips ``runs`` (``clip``, ``t0_us``) from one session log."""
+    s = read_log(log)
+    truth, states = s.of(protocol.SIM_TRUTH), s.of(protocol.LOWSTATE)
+    if not truth or not states:
+        raise RuntimeError(f"{log}: no sim truth or low state recorded")
+    tt = np.array([m.utime for m in truth], dtype=np.float64)
+    ts = np.array([m.utime for m in states], dtype=np.float64)
+    out = {}
+    for run in runs:
+        c = run["clip"]
+        n, g = int(lib.length[c]), lib.start[c] + np.arange(int(lib.length[c]))
+        t = run["t0_us"] + np.arange(n) * 1e6 / FPS
+        it, ist = _nearest(tt, t), _nearest(ts, t)
+        r = {
+            "q": np.array([states[i].q for i in ist]), "q_ref": lib.joint_pos[g],
+            "kp": np.array([truth[i].keybody_pos for i in it]), "kp_ref": lib.keybody_pos[g],
+            "root": np.array([truth[i].root_pos for i in it]), "root_ref": lib.root_pos[g],
+            "quat": np.array([truth[i].root_quat for i in it]), "quat_ref": lib.root_quat[g],
+        }  # fmt: skip
+        out[c] = align_reference(r)
+    return out
+
+
+class _Session:
+    def __init__(self, cfg, log_dir: Path):
+        sim_args = ("--gantry",) if cfg.gantry else ()
+        self.log_dir = log_dir
+        self.d = DaemonProcess(cfg.artifacts, cfg.lcm_url, log_dir, sim_args=sim_args)
+        self.d.__enter__()
+        self.runs: list[dict] = []
+        try:
+            self.d.wait_state("IDLE", timeout=cfg.timeout_s)
+        except BaseException:
+            self.d.stop()
+            raise
+
+    def healthy(self) -> bool:
+        try:
+            st = self.d.client.status()
+        except Exception:
+            return False
+        return st.state_name == "IDLE"
+
+    def close(self) -> Path:
+        self.d.stop()
+        return self.d.log_file()
+
+
+def run_through_lcm(
+    lib: MotionLibrary, motions, cfg, log_root: Path, echo=lambda m: None
+) -> tuple[dict[int, dict], dict[int, str]]:
+    """Records of every clip of ``lib`` tracked through LCM, and the clips that did not run
+    (rejected or never started) with the reason."""
+    records: dict[int, dict] = {}
+    missing: dict[int, str] = {}
+    sess: _Session | None = None
+    k = 0
+
+    def close(s: _Session) -> None:
+        log = s.close()
+        if s.runs:
+            records.update(session_records(log, s.runs, lib))
+
+    try:
+        for c, m in enumerate(motions):
+            if sess is None:
+                sess = _Session(cfg, log_root / f"session_{k:03d}")
+                k += 1
+            text = m.captions[0] if m.captions else m.name.replace("_", " ")
+            dur = float(lib.length[c]) / FPS
+            echo(f"clip {c + 1}/{len(motions)} {m.name}: {text!r} ({dur:.1f} s)")
+            pid = sess.d.client.send_prompt(text, dur)
+            evs = wait_prompt_end(sess.d.client, pid, dur + cfg.timeout_s)
+            started = [e for e in evs if e.kind == 2]
+            if started:
+                sess.runs.append({"clip": c, "t0_us": float(started[0].utime)})
+            else:
+                reasons = [f"{EVENT_NAMES.get(e.kind, '?')}: {e.reason}" for e in evs]
+                missing[c] = "; ".join(reasons) or "no prompt events"
+            sess.d.client.spin(0.3)
+            if not sess.healthy():
+                close(sess)
+                sess = None
+                time.sleep(0.5)
+    finally:
+        if sess is not None:
+            close(sess)
+    return records, missing

@@ -1,0 +1,243 @@
+"""DAgger on the tracking environment: the mixture rollout, the teacher's labels, the
+aggregated buffer and the regression step.
+
+Each control step, for all N envs at once:
+
+1. the student's condition: the 750-value history (``TrackingEnv.student_obs``, built with
+   ``policies.observation.proprio`` as the daemon builds it) and the latent token of the
+   env's clip at its elapsed time (``ClipLatents``), or the 69 reference targets for the
+   explicit-reference student;
+2. the teacher's action on its own observation, turned into absolute joint targets
+   (``TrackingEnv.teacher_targets``: around the next reference frame for a residual
+   teacher) and re-expressed as the student's home-relative action ``(q - home) / 0.25``,
+   the label;
+3. the student's action from its run-time form (``policies.student_fast``, what the
+   artifact runs: DDIM from zero noise, as ``rgd serve`` runs it by default);
+4. each env executes the teacher's targets with probability beta, else the student's.
+
+Every visited state is stored with its label in ``ReplayBuffer`` (a ring: the oldest go
+first once it is full); ``update`` minimizes the student's own loss (x0 regression for the
+diffusion students, MSE for the MLP) on uniform mini-batches of it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from policies.observation import ACTION_DIM, HISTORY_DIM, REFERENCE_DIM, action_to_q, q_to_action
+from policies.student_fast import fast_student
+from policies.teacher import TeacherActorCritic
+from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
+from train.student.latents import ClipLatents
+
+
+class NonFiniteRollout(RuntimeError):
+    """NaN or inf during a rollout or an update; ``step`` and ``env`` say where."""
+
+    def __init__(self, what: str, step: int, env: int):
+        super().__init__(f"non-finite {what} at rollout step {step}, environment {env}")
+        self.what, self.step, self.env = what, step, env
+
+
+class ReplayBuffer:
+    """Aggregated (history, condition, label) samples, at most ``capacity``, FIFO."""
+
+    def __init__(self, capacity: int, cond_dim: int):
+        self.capacity, self.cond_dim = capacity, cond_dim
+        self.history = np.zeros((capacity, HISTORY_DIM), np.float32)
+        self.cond = np.zeros((capacity, cond_dim), np.float32)
+        self.label = np.zeros((capacity, ACTION_DIM), np.float32)
+        self.size = 0
+        self.head = 0
+        self.added = 0
+
+    def add(self, history: np.ndarray, cond: np.ndarray, label: np.ndarray) -> None:
+        n = len(history)
+        idx = (self.head + np.arange(n)) % self.capacity
+        self.history[idx], self.cond[idx], self.label[idx] = history, cond, label
+        self.head = int((self.head + n) % self.capacity)
+        self.size = int(min(self.capacity, self.size + n))
+        self.added += n
+
+    def sample(self, batch: int, rng: np.random.Generator) -> tuple[torch.Tensor, ...]:
+        i = rng.integers(0, self.size, size=min(batch, self.size))
+        return tuple(torch.from_numpy(a[i]) for a in (self.history, self.cond, self.label))
+
+    def stats(self, std_floor: float = 0.0) -> dict[str, np.ndarray]:
+        """Mean and std (at least ``std_floor``) of the stored inputs, for the normalizers:
+        the first rollout is the teacher's, where some inputs barely move, and dividing by
+        their tiny spread would blow up every state the student later strays into."""
+        s = slice(0, self.size)
+        h, c = self.history[s], self.cond[s]
+        return {
+            "history_mean": h.mean(0), "history_std": np.maximum(h.std(0), std_floor),
+            "cond_mean": c.mean(0), "cond_std": np.maximum(c.std(0), std_floor),
+        }  # fmt: skip
+
+    def state_dict(self) -> dict:
+        s = slice(0, self.size)
+        return {"history": self.history[s].copy(), "cond": self.cond[s].copy(),
+                "label": self.label[s].copy(), "head": self.head, "added": self.added}  # fmt: skip
+
+    def load_state_dict(self, st: dict) -> None:
+        n = len(st["label"])
+        self.history[:n], self.cond[:n], self.label[:n] = st["history"], st["cond"], st["label"]
+        self.size, self.head, self.added = n, int(st["head"]), int(st["added"])
+
+
+def beta_at(it: int, start: float, end: float, anneal_iters: int) -> float:
+    """Teacher share of the mixture at iteration ``it`` (linear from start to end)."""
+    f = min(1.0, it / anneal_iters)
+    return float(start + (end - start) * f)
+
+
+@dataclass
+class RolloutStats:
+    steps: int
+    teacher_share: float
+    label_mse: float  # the student's rollout actions vs the teacher's labels
+    episodes: int
+    failures: int
+    seconds: float
+
+
+class DaggerCollector:
+    """Runs the mixture in ``env`` and fills ``buffer``; keeps each env's latent variant."""
+
+    def __init__(
+        self,
+        env: TrackingEnv,
+        teacher: TeacherActorCritic,
+        student: nn.Module,
+        latents: ClipLatents | None,
+        buffer: ReplayBuffer,
+        explicit: bool,
+        ddim_steps: int,
+        noise: str = "zero",
+        seed: int = 0,
+    ):
+        if not explicit and latents is None:
+            raise ValueError("a latent-conditioned student needs latents")
+        if latents is not None and latents.num_clips != env.lib.num_clips:
+            raise ValueError(f"latents for {latents.num_clips} clips, env has {env.lib.num_clips}")
+        self.env, self.teacher, self.student = env, teacher, student
+        self.latents, self.buffer, self.explicit = latents, buffer, explicit
+        self.ddim_steps, self.noise = ddim_steps, noise
+        self.rng = np.random.default_rng(seed + 17)
+        self.variant = (
+            latents.draw(env.clip, self.rng) if latents is not None else np.zeros(env.n, np.int64)
+        )
+
+    def condition(self) -> np.ndarray:
+        """(N, C): latent token at each env's time, or its reference targets (explicit)."""
+        e = self.env
+        if self.explicit:
+            return e.obs[:, -REFERENCE_DIM:].copy()
+        return self.latents.tokens(e.clip, self.variant, e.frame)
+
+    def labels(self) -> tuple[np.ndarray, np.ndarray]:
+        """The teacher's absolute targets (N, 23) and their home-relative form (the labels)."""
+        with torch.no_grad():
+            a = self.teacher.action_mean(torch.as_tensor(self.env.obs)).double().numpy()
+        q = self.env.teacher_targets(a)
+        return q, q_to_action(q).astype(np.float32)
+
+    @torch.no_grad()
+    def student_actions(self, history: np.ndarray, cond: np.ndarray) -> np.ndarray:
+        n = len(history)
+        noise = (
+            torch.from_numpy(self.rng.standard_normal((n, ACTION_DIM)).astype(np.float32))
+            if self.noise == "gaussian"
+            else torch.zeros(n, ACTION_DIM)
+        )
+        a = self._runtime(torch.from_numpy(history), torch.from_numpy(cond), noise)
+        return a.double().numpy()
+
+    def collect(self, steps: int, beta: float) -> RolloutStats:
+        import time
+
+        env, t0 = self.env, time.perf_counter()
+        # the run-time form of the current weights (what the artifact will run; ~3x faster
+        # than the training module's DDIM loop, equal to it within 1e-5)
+        self._runtime = fast_student(self.student.eval(), self.ddim_steps)
+        se, teacher_steps, episodes, failures = 0.0, 0, 0, 0
+        for t in range(steps):
+            hist, cond = env.student_obs(), self.condition()
+            for what, x in (("student history", hist), ("condition", cond)):
+                bad = first_bad(x)
+                if bad is not None:
+                    raise NonFiniteRollout(what, t, bad)
+            q_teacher, label = self.labels()
+            bad = first_bad(label)
+            if bad is not None:
+                raise NonFiniteRollout("teacher action", t, bad)
+            a_student = self.student_actions(hist, cond)
+            bad = first_bad(a_student)
+            if bad is not None:
+                raise NonFiniteRollout("student action", t, bad)
+            use_teacher = self.rng.random(env.n) < beta
+            q = np.where(use_teacher[:, None], q_teacher, action_to_q(a_student))
+            self.buffer.add(hist, cond, label)
+            se += float(((a_student - label) ** 2).mean(1).sum())
+            teacher_steps += int(use_teacher.sum())
+            try:
+                res = env.step_targets(q)
+            except NonFiniteError as e:
+                raise NonFiniteRollout(e.what, t, e.env) from None
+            done = np.flatnonzero(res.terminated | res.truncated)
+            if len(done) and self.latents is not None:
+                self.variant[done] = self.latents.draw(env.clip[done], self.rng)
+            episodes += len(res.episodes)
+            failures += sum(ep["failed"] for ep in res.episodes)
+        n = steps * env.n
+        return RolloutStats(n, teacher_steps / n, se / n, episodes, failures,
+                            time.perf_counter() - t0)  # fmt: skip
+
+
+def update(
+    student: nn.Module,
+    opt: torch.optim.Optimizer,
+    buffer: ReplayBuffer,
+    updates: int,
+    batch: int,
+    max_grad_norm: float,
+    rng: np.random.Generator,
+    gen: torch.Generator,
+) -> float:
+    """``updates`` gradient steps of the student's loss; the mean loss."""
+    student.train()
+    total = 0.0
+    for k in range(updates):
+        h, c, y = buffer.sample(batch, rng)
+        loss = student.loss(y, h, c, generator=gen)
+        if not torch.isfinite(loss):
+            raise NonFiniteRollout("student loss", k, -1)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        nn.utils.clip_grad_norm_(student.parameters(), max_grad_norm)
+        opt.step()
+        total += float(loss.detach())
+    student.eval()
+    return total / updates
+
+
+@torch.no_grad()
+def imitation_loss(
+    student: nn.Module,
+    history: torch.Tensor,
+    cond: torch.Tensor,
+    label: torch.Tensor,
+    ddim_steps: int,
+    seed: int = 0,
+) -> dict[str, float]:
+    """On a fixed set: the training loss (fixed noise draws) and the MSE of the student's
+    run-time action (DDIM from zero noise) against the teacher's labels."""
+    student.eval()
+    g = torch.Generator().manual_seed(seed)
+    loss = float(student.loss(label, history, cond, generator=g))
+    act = student.sample(history, cond, torch.zeros_like(label), ddim_steps)
+    return {"loss": loss, "action_mse": float((act - label).pow(2).mean())}

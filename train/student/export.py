@@ -1,0 +1,79 @@
+"""Export a trained student (``RUN/student.pt``) as a deployable artifact (``RUN/artifact``).
+
+The student is refused when the observation layout it was trained against (recorded in
+``student.pt``) differs from this build's (``policies.observation.layout_manifest``): the
+daemon would feed it a history it never saw. The generator is the ``--generator`` run's
+(with its autoencoder's decoder); without one, an untrained generator of the preset's size
+stands in and the manifest's ``training_config.generator`` says so plainly (the language side
+re-exports with its trained generator). The manifest carries the student's training config,
+the hash of the motion data it was trained on and the code commit.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from policies.config import StudentConfig
+from policies.export import ExportError, export_artifact, random_modules
+from policies.manifest import robot_fields
+from policies.student import build_student
+from train.student.runner import STUDENT_FILE
+
+PLACEHOLDER_GENERATOR = (
+    "untrained placeholder (policies.export.random_modules); re-export with a trained generator"
+)
+
+
+def check_layout(trained: dict, history_dim: int) -> None:
+    """``ExportError`` naming the layout keys that differ from this build."""
+    want = robot_fields()
+    if trained != want["observation"]:
+        keys = sorted(
+            k for k in set(trained) | set(want["observation"])
+            if trained.get(k) != want["observation"].get(k)
+        )  # fmt: skip
+        raise ExportError(
+            f"manifest.observation: the student was trained against a different observation "
+            f"layout (keys {keys}); retrain it on this build"
+        )
+    if history_dim != want["history_dim"]:
+        raise ExportError(
+            f"manifest.history_dim: student takes {history_dim}, this build {want['history_dim']}"
+        )
+
+
+def load_student(path: str | Path) -> tuple[torch.nn.Module, dict]:
+    blob = torch.load(Path(path), weights_only=False)
+    student = build_student(StudentConfig.model_validate(blob["net"]))
+    student.load_state_dict(blob["state_dict"])
+    return student.eval(), blob
+
+
+def export_student(
+    run_dir: str | Path, out: str | Path | None = None, name: str | None = None
+) -> Path:
+    """Write ``out`` (default ``RUN/artifact``) from ``RUN/student.pt``; returns it."""
+    from train.language.models import load_autoencoder, load_generator
+
+    run = Path(run_dir)
+    student, blob = load_student(run / STUDENT_FILE)
+    check_layout(blob.get("layout", {}), student.cfg.history_dim)
+    tc = blob["train_config"]
+    training = {
+        "student": tc, "iteration": blob["iteration"], "teacher": tc["teacher"],
+        "latent_sources": blob.get("latent_sources"), "autoencoder_run": tc["autoencoder"],
+    }  # fmt: skip
+    if tc.get("generator"):
+        gen, ae, st = load_generator(tc["generator"])
+        training.update(generator=tc["generator"], generator_step=st.get("step"))
+    else:
+        gen = random_modules("default", seed=0)[1]
+        ae, _ = load_autoencoder(tc["autoencoder"])
+        training["generator"] = PLACEHOLDER_GENERATOR
+    art = Path(out) if out is not None else run / "artifact"
+    return export_artifact(
+        art, student, gen, ae, name=name or f"student-{student.cfg.kind}",
+        training_config=training, data_hash=blob["data_hash"],
+    )  # fmt: skip

@@ -1,0 +1,279 @@
+"""``run_train_student``: DAgger from a trained teacher, resumable, then the artifact.
+
+The run folder holds ``config.json`` (the resolved config), ``metrics.jsonl`` (one line per
+iteration: beta, losses, the probe set's imitation loss, episodes, env steps/s), ``tb/`` (the
+same as TensorBoard scalars), ``checkpoints/`` (student, optimizer, the aggregated buffer,
+the environments and every RNG: ``--resume`` continues where the run stopped), ``student.pt``
+(the final network with the observation layout it was trained against) and ``artifact/``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from policies.observation import layout_manifest
+from policies.student import build_student
+from train.envs.config import DRConfig, TerminationConfig, TrackingEnvConfig
+from train.envs.motion_lib import MotionLibrary, motion_paths
+from train.envs.tracking_env import TrackingEnv
+from train.student.config import StudentTrainConfig
+from train.student.dagger import (
+    DaggerCollector,
+    NonFiniteRollout,
+    ReplayBuffer,
+    beta_at,
+    imitation_loss,
+    update,
+)
+from train.student.latents import build_latents, clip_motions, export_generator
+from train.teacher import checkpoint as ck
+from train.teacher.runner import TrainingStopped, _Stop
+
+Progress = Callable[[int, int, dict], None]
+STUDENT_FILE = "student.pt"
+PROBE_SIZE = 1024
+
+
+def data_hash(data: str | Path, split: str | None, max_clips: int | None) -> str:
+    """sha256 over the names and bytes of the motion files trained on."""
+    h = hashlib.sha256()
+    for p in motion_paths(data, split)[:max_clips]:
+        h.update(p.name.encode() + b"\0" + hashlib.sha256(p.read_bytes()).digest())
+    return h.hexdigest()
+
+
+def student_env_config(teacher_env: dict, cfg: StudentTrainConfig) -> TrackingEnvConfig:
+    """The teacher's environment (its action mode and observation sizes must hold), with the
+    student run's env count, seed, fixed termination and randomization switch."""
+    fields = {**teacher_env, "num_envs": cfg.num_envs, "nthread": cfg.nthread, "seed": cfg.seed}
+    thr = cfg.dagger.termination_m
+    fields["termination"] = TerminationConfig(start_m=thr, end_m=thr, schedule="fixed").model_dump()
+    if not cfg.domain_randomization:
+        fields["dr"] = DRConfig(enabled=False).model_dump()
+    return TrackingEnvConfig.model_validate(fields)
+
+
+class StudentTrainer:
+    """Holds the run's state; ``iterate`` does one DAgger iteration."""
+
+    def __init__(self, cfg: StudentTrainConfig, resume: bool = False):
+        from train.language.models import load_autoencoder
+
+        self.cfg = cfg
+        self.run_dir = Path(cfg.out)
+        self.ckpt_dir = self.run_dir / "checkpoints"
+        torch.set_num_threads(cfg.torch_threads)
+        self.teacher, teacher_env = ck.load_teacher(cfg.teacher)
+        if teacher_env is None:
+            raise FileNotFoundError(f"{cfg.teacher}: the teacher file records no environment")
+        self.env_cfg = student_env_config(teacher_env, cfg)
+        self.lib = MotionLibrary.from_dir(cfg.data, cfg.train_split, cfg.max_clips)
+        self.data_hash = data_hash(cfg.data, cfg.train_split, cfg.max_clips)
+        self.explicit = cfg.net.kind == "explicit"
+        self.ae, _ = load_autoencoder(cfg.autoencoder)
+        self.latents = None if self.explicit else self._latents()
+        torch.manual_seed(cfg.seed)
+        self.student = build_student(cfg.net)
+        d = cfg.dagger
+        self.opt = torch.optim.AdamW(
+            self.student.parameters(), lr=d.lr, weight_decay=d.weight_decay
+        )
+        self.buffer = ReplayBuffer(d.buffer_size, cfg.net.cond_dim)
+        self.rng = np.random.default_rng(cfg.seed + 3)
+        self.gen = torch.Generator().manual_seed(cfg.seed + 5)
+        self.env = TrackingEnv(self.env_cfg, self.lib)
+        self.collector = DaggerCollector(
+            self.env, self.teacher, self.student, self.latents, self.buffer, self.explicit,
+            self._ddim_steps(), d.noise, cfg.seed,
+        )  # fmt: skip
+        self.iteration, self.normalized = 0, False
+        self.probe: dict[str, torch.Tensor] | None = None
+        self.last_ckpt: Path | None = None
+        if resume and ck.latest(self.ckpt_dir) is not None:
+            self._load()
+        elif resume:
+            raise FileNotFoundError(f"{self.ckpt_dir}: no checkpoint to resume from")
+        from torch.utils.tensorboard import SummaryWriter
+
+        cfg.save(self.run_dir / "config.json")
+        self.writer = SummaryWriter(str(self.run_dir / "tb"))
+
+    def _ddim_steps(self) -> int:
+        return 1 if self.cfg.net.kind == "mlp" else self.cfg.net.ddim_steps
+
+    def _latents(self):
+        cfg = self.cfg
+        motions = clip_motions(cfg.data, cfg.train_split, cfg.max_clips)
+        if [m.name for m in motions] != self.lib.names:
+            raise RuntimeError("motion files changed while loading")
+        art = None
+        if cfg.latents != "encode":
+            art = self.run_dir / "latents" / "generator"
+            if not (art / "manifest.json").is_file():
+                export_generator(cfg.generator, art)
+        return build_latents(
+            cfg.data, motions, self.ae, cfg.latents, art, cfg.generated_variants, cfg.seed,
+            self.lib.fps,
+        )  # fmt: skip
+
+    # ------------------------------------------------------------------ one iteration
+    def iterate(self) -> dict:
+        cfg, d = self.cfg, self.cfg.dagger
+        t0 = time.perf_counter()
+        beta = beta_at(self.iteration, d.beta_start, d.beta_end, d.beta_anneal_iters)
+        try:
+            roll = self.collector.collect(d.steps_per_env, beta)
+        except NonFiniteRollout as e:
+            self._stop(e.what, e.step, e.env)
+        first: dict = {}
+        if not self.normalized:
+            s = self.buffer.stats(d.norm_std_floor)
+            self.student.history_norm.set_stats(s["history_mean"], s["history_std"])
+            self.student.cond_norm.set_stats(s["cond_mean"], s["cond_std"])
+            self.normalized = True
+        if self.probe is None:
+            n = min(PROBE_SIZE, self.buffer.size)
+            i = np.random.default_rng(cfg.seed + 11).choice(self.buffer.size, n, replace=False)
+            self.probe = {
+                "history": torch.from_numpy(self.buffer.history[i].copy()),
+                "cond": torch.from_numpy(self.buffer.cond[i].copy()),
+                "label": torch.from_numpy(self.buffer.label[i].copy()),
+            }
+            p0 = self.probe_loss()  # the untrained student on the same states
+            first = {"loss/probe_initial": p0["loss"], "loss/probe_action_mse_initial":
+                     p0["action_mse"]}  # fmt: skip
+        try:
+            loss = update(self.student, self.opt, self.buffer, d.updates_per_iter,
+                          d.batch_size, d.max_grad_norm, self.rng, self.gen)  # fmt: skip
+        except NonFiniteRollout as e:
+            self._stop(e.what, e.step, e.env, phase="update")
+        if not all(bool(torch.isfinite(p).all()) for p in self.student.parameters()):
+            self._stop("student parameters", -1, -1, phase="update")
+        t1 = time.perf_counter()
+        self.iteration += 1
+        probe = self.probe_loss()
+        return {
+            "iteration": self.iteration, "beta": beta, "loss/train": loss,
+            "loss/probe": probe["loss"], "loss/probe_action_mse": probe["action_mse"],
+            "rollout/action_mse": roll.label_mse, "rollout/teacher_share": roll.teacher_share,
+            "episode/count": roll.episodes,
+            "episode/fail_rate": roll.failures / roll.episodes if roll.episodes else None,
+            "buffer/size": self.buffer.size, "buffer/added": self.buffer.added,
+            "perf/env_steps_per_s": roll.steps / roll.seconds,
+            "perf/iter_steps_per_s": roll.steps / (t1 - t0),
+            "perf/env_steps": self.iteration * d.steps_per_env * self.env.n, **first,
+        }  # fmt: skip
+
+    def probe_loss(self) -> dict[str, float]:
+        """Imitation loss on the fixed probe set (states of the first rollout)."""
+        p = self.probe
+        return imitation_loss(self.student, p["history"], p["cond"], p["label"],
+                              self._ddim_steps(), self.cfg.seed)  # fmt: skip
+
+    def _stop(self, what: str, step: int, env: int, phase: str = "rollout") -> None:
+        where = f"iteration {self.iteration}, {phase} step {step}, environment {env}"
+        last = str(self.last_ckpt) if self.last_ckpt else "none yet"
+        raise TrainingStopped(
+            f"non-finite {what} at {where}: training stopped; last good checkpoint: {last}"
+        )
+
+    # ------------------------------------------------------------------ checkpoints
+    def save(self) -> None:
+        c = self.collector
+        state = {
+            "iteration": self.iteration, "normalized": self.normalized,
+            "student": self.student.state_dict(), "opt": self.opt.state_dict(),
+            "buffer": self.buffer.state_dict(), "probe": self.probe,
+            "env": self.env.state_dict(), "variant": c.variant.copy(),
+            "collector_rng": c.rng.bit_generator.state, "rng": self.rng.bit_generator.state,
+            "gen": self.gen.get_state(), "torch_rng": torch.get_rng_state(),
+            "config": self.cfg.model_dump(mode="json"), "layout": layout_manifest(),
+        }  # fmt: skip
+        self.ckpt_dir.mkdir(parents=True, exist_ok=True)
+        self.last_ckpt = ck.save_shared(
+            self.ckpt_dir, self.iteration, state, 1, self.cfg.keep_checkpoints
+        )
+
+    def _load(self) -> None:
+        info = ck.latest(self.ckpt_dir)
+        st = torch.load(ck.shared_path(self.ckpt_dir, int(info["iteration"])), weights_only=False)
+        self.iteration, self.normalized = st["iteration"], st["normalized"]
+        self.student.load_state_dict(st["student"])
+        self.opt.load_state_dict(st["opt"])
+        self.buffer.load_state_dict(st["buffer"])
+        self.probe = st["probe"]
+        self.env.load_state_dict(st["env"])
+        self.collector.variant[:] = st["variant"]
+        self.collector.rng.bit_generator.state = st["collector_rng"]
+        self.rng.bit_generator.state = st["rng"]
+        self.gen.set_state(st["gen"])
+        torch.set_rng_state(st["torch_rng"])
+        self.last_ckpt = ck.shared_path(self.ckpt_dir, self.iteration)
+
+    def log(self, row: dict) -> None:
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        with (self.run_dir / "metrics.jsonl").open("a") as f:
+            f.write(json.dumps(row) + "\n")
+        for k, v in row.items():
+            if isinstance(v, (int, float)) and k != "iteration":
+                self.writer.add_scalar(k, v, self.iteration)
+        self.writer.flush()
+
+    def finish(self) -> Path:
+        p = self.run_dir / STUDENT_FILE
+        ck._atomic_save(
+            {"net": self.cfg.net.model_dump(mode="json"), "state_dict": self.student.state_dict(),
+             "iteration": self.iteration, "layout": layout_manifest(),
+             "train_config": self.cfg.model_dump(mode="json"), "data_hash": self.data_hash,
+             "latent_sources": list(self.latents.sources) if self.latents else ["reference"]},
+            p,
+        )  # fmt: skip
+        return p
+
+    def close(self) -> None:
+        self.env.close()
+        self.writer.close()
+
+
+def run_train_student(
+    cfg: StudentTrainConfig, resume: bool = False, progress: Progress | None = None
+) -> dict:
+    """Train (or continue) a student and export it; returns a summary."""
+    trainer = StudentTrainer(cfg, resume)
+    row: dict = {}
+    status, artifact, first = "finished", None, None
+    try:
+        with _Stop() as stop:
+            while trainer.iteration < cfg.iterations:
+                row = trainer.iterate()
+                first = first or row
+                trainer.log(row)
+                if progress is not None:
+                    progress(trainer.iteration, cfg.iterations, row)
+                it = trainer.iteration
+                if it % cfg.save_every == 0 or it == cfg.iterations or stop.flag:
+                    trainer.save()
+                if stop.flag:
+                    status = "interrupted"
+                    break
+        final = trainer.finish() if status == "finished" else None
+    finally:
+        trainer.close()
+    if final is not None and cfg.export:
+        from train.student.export import export_student
+
+        artifact = export_student(trainer.run_dir)
+    return {"status": status, "iteration": trainer.iteration, "run_dir": str(trainer.run_dir),
+            "student": str(final) if final else None,
+            "artifact": str(artifact) if artifact else None, "first": first or {},
+            "last": row}  # fmt: skip
+
+
+__all__ = ["StudentTrainer", "TrainingStopped", "run_train_student", "student_env_config"]
