@@ -23,9 +23,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 def human_slide_cm(joints: np.ndarray) -> float:
     """cm per contact frame of the human ankles (robot frame, 50 Hz), as for the G1."""
-    from train.data.g1_motion import G1_MOTION_FPS
-    from train.retarget import human as hu
-    from train.retarget.config import RetargetConfig
+    from sim.g1_motion import G1_MOTION_FPS
+    from sim.retarget import human as hu
+    from sim.retarget.config import RetargetConfig
 
     c = RetargetConfig()
     j = hu.resample(hu.to_robot_frame(joints), 20.0, G1_MOTION_FPS)
@@ -40,7 +40,7 @@ def human_slide_cm(joints: np.ndarray) -> float:
 
 
 def evaluate(clips, setting: str) -> dict:
-    from train.retarget.api import keybody_error, retarget
+    from sim.retarget.api import keybody_error, retarget
     from train.retarget.metrics import foot_sliding
 
     errs, worst, slide, fam = [], [], [], defaultdict(list)

@@ -17,7 +17,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 def run(clips, setting: str) -> dict:
-    from train.retarget.api import retarget
+    from sim.retarget.api import retarget
 
     retarget(clips[0][2][:40], 20.0, setting)  # warm-up: model build, caches
     frames = src = 0

@@ -10,11 +10,11 @@ import struct
 class prompt_event_t(object):
     """ What happened to a prompt (rgd serve -> clients). """
 
-    __slots__ = ["utime", "id", "kind", "reason", "since_prompt_ms", "first_token_ms", "full_latent_ms", "motion_s"]
+    __slots__ = ["utime", "id", "kind", "reason", "since_prompt_ms", "first_token_ms", "full_latent_ms", "motion_s", "pipeline", "text_ms", "generate_ms", "decode_ms", "retarget_ms"]
 
-    __typenames__ = ["int64_t", "string", "int8_t", "string", "double", "double", "double", "double"]
+    __typenames__ = ["int64_t", "string", "int8_t", "string", "double", "double", "double", "double", "string", "double", "double", "double", "double"]
 
-    __dimensions__ = [None, None, None, None, None, None, None, None]
+    __dimensions__ = [None, None, None, None, None, None, None, None, None, None, None, None, None]
 
     ACCEPTED = 0
     REJECTED = 1
@@ -59,6 +59,25 @@ class prompt_event_t(object):
         LCM Type: double
         """
 
+        self.pipeline = ""
+        """
+        the pipeline that made the motion: "latent" or "explicit" (rgd serve --pipeline)
+        LCM Type: string
+        """
+
+        self.text_ms = 0.0
+        """
+        stage timings [ms] (-1: unknown): at STARTED up to the first action, at FINISHED for
+        the whole motion; decode and retarget are 0 in the latent pipeline
+        LCM Type: double
+        """
+
+        self.generate_ms = 0.0
+        """ LCM Type: double """
+        self.decode_ms = 0.0
+        """ LCM Type: double """
+        self.retarget_ms = 0.0
+        """ LCM Type: double """
 
     def encode(self):
         buf = BytesIO()
@@ -78,6 +97,11 @@ class prompt_event_t(object):
         buf.write(__reason_encoded)
         buf.write(b"\0")
         buf.write(struct.pack(">dddd", self.since_prompt_ms, self.first_token_ms, self.full_latent_ms, self.motion_s))
+        __pipeline_encoded = self.pipeline.encode('utf-8')
+        buf.write(struct.pack('>I', len(__pipeline_encoded)+1))
+        buf.write(__pipeline_encoded)
+        buf.write(b"\0")
+        buf.write(struct.pack(">dddd", self.text_ms, self.generate_ms, self.decode_ms, self.retarget_ms))
 
     @staticmethod
     def decode(data: bytes):
@@ -99,12 +123,15 @@ class prompt_event_t(object):
         __reason_len = struct.unpack('>I', buf.read(4))[0]
         self.reason = buf.read(__reason_len)[:-1].decode('utf-8', 'replace')
         self.since_prompt_ms, self.first_token_ms, self.full_latent_ms, self.motion_s = struct.unpack(">dddd", buf.read(32))
+        __pipeline_len = struct.unpack('>I', buf.read(4))[0]
+        self.pipeline = buf.read(__pipeline_len)[:-1].decode('utf-8', 'replace')
+        self.text_ms, self.generate_ms, self.decode_ms, self.retarget_ms = struct.unpack(">dddd", buf.read(32))
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if prompt_event_t in parents: return 0
-        tmphash = (0x4f7a63baaa1ef204) & 0xffffffffffffffff
+        tmphash = (0x77b09bff67209d6f) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

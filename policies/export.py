@@ -372,13 +372,16 @@ def export_artifact(
 
 
 def random_modules(
-    preset: str = "default", seed: int = 0, feature_dim: int = 263
+    preset: str = "default", seed: int = 0, feature_dim: int = 263, student: str = "diffusion"
 ) -> tuple[nn.Module, MaskedAutoregressiveGenerator, MotionAutoencoder]:
-    """Untrained student, generator and autoencoder of a preset, with seeded weights."""
+    """Untrained student (of kind ``student``: diffusion, mlp or explicit), generator and
+    autoencoder of a preset, with seeded weights."""
     from rgd.config import preset as get_preset
 
     torch.manual_seed(seed)
     scfg = get_preset("net.student", preset)
+    if scfg.kind != student:
+        scfg = type(scfg).model_validate({**scfg.model_dump(), "kind": student})
     gcfg = get_preset("net.generator", preset)
     acfg = get_preset("net.autoencoder", preset, feature_dim=feature_dim)
     assert isinstance(scfg, StudentConfig) and isinstance(gcfg, GeneratorConfig)
@@ -400,17 +403,23 @@ def _output_parameters(student: nn.Module) -> list[nn.Parameter]:
 
 
 def export_random(
-    out_dir: str | Path, seed: int = 0, name: str = "random", preset: str = "default"
+    out_dir: str | Path,
+    seed: int = 0,
+    name: str = "random",
+    preset: str = "default",
+    student: str = "diffusion",
 ) -> Path:
-    """An untrained artifact of the preset's sizes (``rgd export --random``)."""
-    student, gen, ae = random_modules(preset, seed)
+    """An untrained artifact of the preset's sizes (``rgd export --random``); ``student``
+    picks the student kind (``explicit``: the explicit-reference student, for
+    ``rgd serve --pipeline explicit``). Same seed, same generator and decoder weights."""
+    st, gen, ae = random_modules(preset, seed, student=student)
     return export_artifact(
         out_dir,
-        student,
+        st,
         gen,
         ae,
         name=name,
-        training_config={"random": True, "seed": seed, "preset": preset},
+        training_config={"random": True, "seed": seed, "preset": preset, "student": student},
         data_hash="none",
         metrics={},
     )

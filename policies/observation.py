@@ -23,6 +23,15 @@ import math
 import numpy as np
 
 from sim.g1_facts import G1, NUM_JOINTS
+from sim.geometry import (
+    angular_velocity_local,
+    linear_velocity,
+    quat_to_mat,
+    rotate,
+    rpy,
+    wrap,
+    yaw_mat_inv,
+)
 
 CONTROL_HZ = 50.0
 HISTORY_LEN = 10
@@ -65,6 +74,52 @@ assert PROPRIO_DIM == 75 and HISTORY_DIM == 750
 PRIVILEGED_DIM = NUM_JOINTS + 12 * 3 + 3
 REFERENCE_DIM = NUM_JOINTS + 12 * 3 + 3 + 3 + 3 + 1
 assert PRIVILEGED_DIM == 62 and REFERENCE_DIM == 69
+
+
+def reference(
+    ref_q: np.ndarray,
+    ref_keybody: np.ndarray,
+    ref_root_pos: np.ndarray,
+    ref_root_quat: np.ndarray,
+    ref_root_lin_vel: np.ndarray,
+    ref_root_ang_vel: np.ndarray,
+    ref_rpy: np.ndarray,
+    yaw_ref: np.ndarray,
+) -> np.ndarray:
+    """(N, 69) reference target, batched: q^ (23); key bodies relative to the reference
+    pelvis, in the reference heading frame (12 x 3); reference pelvis linear velocity, pelvis
+    frame (3); reference pelvis angular velocity, pelvis frame (3); reference roll, pitch and
+    yaw, yaw relative to ``yaw_ref`` (the clip's first heading, as the proprioception's yaw
+    is relative to the motion start) (3); reference pelvis height (1)."""
+    n = len(ref_q)
+    local = rotate(yaw_mat_inv(ref_rpy[:, 2]), ref_keybody - ref_root_pos[:, None, :])
+    v_body = np.einsum("nji,nj->ni", quat_to_mat(ref_root_quat), ref_root_lin_vel)
+    att = np.stack([ref_rpy[:, 0], ref_rpy[:, 1], wrap(ref_rpy[:, 2] - yaw_ref)], axis=1)
+    return np.concatenate(
+        [ref_q, local.reshape(n, -1), v_body, ref_root_ang_vel, att, ref_root_pos[:, 2:3]],
+        axis=1,
+    )
+
+
+def motion_reference(
+    root_pos: np.ndarray,
+    root_quat: np.ndarray,
+    joint_pos: np.ndarray,
+    keybody_pos: np.ndarray,
+    fps: float = CONTROL_HZ,
+) -> np.ndarray:
+    """(T, 69) float32: row k is the reference target the explicit-reference student sees at
+    frame k of a G1 motion, i.e. ``reference`` of frame min(k + 1, T - 1) (the next frame, as
+    in the tracking environment), velocities by the environment's differences, yaw relative
+    to the first frame's heading."""
+    quat = root_quat / np.linalg.norm(root_quat, axis=1, keepdims=True)
+    dt = 1.0 / fps
+    nxt = np.minimum(np.arange(len(joint_pos)) + 1, len(joint_pos) - 1)
+    att = rpy(quat)
+    lin, ang = linear_velocity(root_pos, dt), angular_velocity_local(root_quat, dt)
+    yaw0 = np.full(len(nxt), att[0, 2])
+    return reference(joint_pos[nxt], keybody_pos[nxt], root_pos[nxt], quat[nxt], lin[nxt],
+                     ang[nxt], att[nxt], yaw0).astype(np.float32)  # fmt: skip
 
 
 def quat_to_rpy(q: np.ndarray) -> tuple[float, float, float]:

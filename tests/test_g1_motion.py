@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sim.g1_facts import G1
-from train.data.g1_motion import G1Motion, MotionFileError
+from sim.g1_motion import G1Motion, MotionFileError
 
 
 def motion(t: int = 20) -> G1Motion:

@@ -25,6 +25,8 @@ def tracking_cmd(
     video_dir: Annotated[str | None, typer.Option(help=_H("video_dir"))] = None,
     latents: Annotated[str | None, typer.Option(help=_H("latents"))] = None,
     autoencoder: Annotated[str | None, typer.Option(help=_H("autoencoder"))] = None,
+    reference: Annotated[str | None, typer.Option(help=_H("reference"))] = None,
+    retarget: Annotated[str | None, typer.Option(help=_H("retarget"))] = None,
     preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
     seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
     gantry: Annotated[bool, typer.Option("--gantry", help=_H("gantry"))] = False,
@@ -39,14 +41,15 @@ def tracking_cmd(
     import train.eval_tracking.config  # noqa: F401  (registers the presets)
     from policies.manifest import ArtifactError
     from rgd.config import preset as get_preset
-    from train.data.g1_motion import MotionFileError
+    from sim.g1_motion import MotionFileError
     from train.eval_tracking.report import table
     from train.language.models import ModelFileError
     from train.student.latents import LatentError
 
     over = {"artifacts": artifacts, "data": data, "split": split, "through_lcm": through_lcm,
             "clips": clips, "json_path": json_path, "video_dir": video_dir, "latents": latents,
-            "autoencoder": autoencoder, "seed": seed, "gantry": gantry or None,
+            "autoencoder": autoencoder, "reference": reference, "retarget": retarget,
+            "seed": seed, "gantry": gantry or None,
             "lcm_url": lcm_url, "log_dir": log_dir}  # fmt: skip
     try:
         cfg = get_preset(

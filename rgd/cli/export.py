@@ -25,6 +25,13 @@ def export_cmd(
         str, typer.Option(help="Network sizes: quick, default or paper.")
     ] = "default",
     seed: Annotated[int, typer.Option(help="Seed of the random weights.")] = 0,
+    student: Annotated[
+        str,
+        typer.Option(
+            help="Student kind: diffusion, mlp or explicit (explicit-reference, for "
+            "`rgd serve --pipeline explicit`)."
+        ),
+    ] = "diffusion",
     json_out: Annotated[
         bool, typer.Option("--json", help="Print the manifest summary as JSON.")
     ] = False,
@@ -42,8 +49,10 @@ def export_cmd(
 
     if preset not in presets_for("net.student"):
         fail(f"unknown preset {preset!r}; known: {presets_for('net.student')}")
+    if student not in ("diffusion", "mlp", "explicit"):
+        fail(f"unknown student kind {student!r}; known: diffusion, mlp, explicit")
     try:
-        path = export_random(out, seed=seed, name=name, preset=preset)
+        path = export_random(out, seed=seed, name=name, preset=preset, student=student)
     except (ExportError, TextEncoderUnavailable, OSError) as e:
         fail(str(e), code=1)
     m = json.loads((path / "manifest.json").read_text())

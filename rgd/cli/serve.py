@@ -20,6 +20,8 @@ UrlOpt = Annotated[str, typer.Option("--lcm-url", help="LCM URL (UDP multicast).
 def serve_cmd(
     sim: Annotated[bool, typer.Option("--sim", help=_H("sim"))] = False,
     artifacts: Annotated[str, typer.Option(help=_H("artifacts"))] = "artifacts/default",
+    pipeline: Annotated[str, typer.Option(help=_H("pipeline"))] = "latent",
+    retarget: Annotated[str, typer.Option(help=_H("retarget"))] = "fast",
     rate: Annotated[float, typer.Option(help=_H("rate_hz"))] = 50.0,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
     log_dir: Annotated[str | None, typer.Option(help=_H("log_dir"))] = None,
@@ -42,6 +44,8 @@ def serve_cmd(
         cfg = ServeConfig(
             sim=sim,
             artifacts=artifacts,
+            pipeline=pipeline,
+            retarget=retarget,
             rate_hz=rate,
             lcm_url=lcm_url,
             log_dir=log_dir,

@@ -100,7 +100,7 @@ def student_cmd(
     """Train the deployable student by DAgger from the teacher and export RUN/artifact."""
     import train.student.config  # noqa: F401  (registers the presets)
     from policies.export import ExportError
-    from train.data.g1_motion import MotionFileError
+    from sim.g1_motion import MotionFileError
     from train.language.models import ModelFileError
     from train.student.latents import LatentError
     from train.student.runner import TrainingStopped, run_train_student

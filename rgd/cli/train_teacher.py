@@ -98,7 +98,7 @@ def teacher_cmd(
 ) -> None:
     """Train the privileged teacher: all clips, the error-based filter, the general teacher."""
     import train.teacher.config  # noqa: F401  (registers the presets)
-    from train.data.g1_motion import MotionFileError
+    from sim.g1_motion import MotionFileError
     from train.teacher.runner import TrainingStopped, run_train_teacher
 
     over = {"seed": seed, "stage1_iters": stage1_iters, "stage2_iters": stage2_iters}

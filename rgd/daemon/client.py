@@ -201,6 +201,10 @@ def describe_event(kind: str, e: T.prompt_event_t) -> str:
         parts.append(f"full latent {e.full_latent_ms:.1f} ms")
     if e.motion_s > 0:
         parts.append(f"motion {e.motion_s:.1f} s")
+    stages = [(n, v) for n, v in (("text", e.text_ms), ("generate", e.generate_ms),
+              ("decode", e.decode_ms), ("retarget", e.retarget_ms)) if v > 0]  # fmt: skip
+    if stages and kind in ("started", "finished"):
+        parts.append(f"{e.pipeline}: " + ", ".join(f"{n} {v:.1f} ms" for n, v in stages))
     return " | ".join(parts)
 
 

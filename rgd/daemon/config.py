@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from rgd.config import RgdConfig
@@ -58,6 +60,17 @@ class ServeConfig(RgdConfig):
     """``rgd serve``: the fixed-rate controller over LCM."""
 
     artifacts: str = Field("artifacts/default", description="Artifact directory to load.")
+    pipeline: Literal["latent", "explicit"] = Field(
+        "latent",
+        description="latent: the student tracks the generator's latent tokens (no decoding, "
+        "no retargeting); explicit: decode the latents to human motion, retarget it to the G1 "
+        "and let an explicit-reference student track it (needs such an artifact).",
+    )
+    retarget: Literal["fast", "phc"] = Field(
+        "fast",
+        description="Explicit pipeline: retargeting setting (fast: mink IK; phc: the "
+        "1000-iteration whole-clip optimisation).",
+    )
     rate_hz: float = Field(50.0, ge=10.0, le=500.0, description="Control loop rate [Hz].")
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (UDP multicast).")
     log_dir: str | None = Field(

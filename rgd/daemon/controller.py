@@ -23,8 +23,10 @@ import numpy as np
 
 from policies.observation import (
     ACTION_DIM,
+    CONTROL_HZ,
     HISTORY_DIM,
     LATENT_DIM,
+    REFERENCE_DIM,
     TOKEN_HZ,
     History,
     heading,
@@ -55,7 +57,9 @@ class Student(Protocol):
 
 @dataclass(frozen=True)
 class ControlSpec:
-    """What the control loop takes from an artifact manifest."""
+    """What the control loop takes from an artifact manifest. ``token_hz`` and
+    ``latent_dim`` describe the rows the student is conditioned on: latent tokens (5 Hz, 64)
+    or, for an explicit-reference student, reference targets (50 Hz, 69)."""
 
     kp: np.ndarray
     kd: np.ndarray
@@ -66,13 +70,14 @@ class ControlSpec:
 
     @classmethod
     def from_manifest(cls, m) -> ControlSpec:
+        explicit = m.student.condition == "reference"
         return cls(
             kp=np.asarray(m.kp, dtype=np.float64),
             kd=np.asarray(m.kd, dtype=np.float64),
             home_q=np.asarray(m.home_q, dtype=np.float64),
             action_scale=float(m.action_scale),
-            token_hz=float(m.token_hz),
-            latent_dim=int(m.latent_dim),
+            token_hz=CONTROL_HZ if explicit else float(m.token_hz),
+            latent_dim=REFERENCE_DIM if explicit else int(m.latent_dim),
         )
 
 
@@ -93,7 +98,8 @@ def token_slot(elapsed: float, token_hz: float, n: int, loop: bool = False) -> i
 
 @dataclass
 class Motion:
-    """A latent token sequence being executed (tokens may still be streaming in)."""
+    """A latent token sequence being executed (tokens may still be streaming in); with the
+    explicit pipeline the "tokens" are 50 Hz reference targets."""
 
     prompt: Prompt | None
     tokens: np.ndarray = field(default_factory=lambda: np.zeros((0, LATENT_DIM), np.float32))
@@ -103,13 +109,16 @@ class Motion:
     first_token_ms: float = -1.0
     full_latent_ms: float = -1.0
     underruns: int = 0
+    stages_first: dict = field(default_factory=dict)  # stage timings up to the first chunk
+    stages: dict = field(default_factory=dict)  # stage timings so far (all, once done)
 
     @property
     def id(self) -> str:
         return self.prompt.id if self.prompt else IDLE_ID
 
     def add(self, chunk: np.ndarray) -> None:
-        self.tokens = np.concatenate([self.tokens, np.asarray(chunk, np.float32)], axis=0)
+        chunk = np.asarray(chunk, np.float32)
+        self.tokens = chunk if len(self.tokens) == 0 else np.concatenate([self.tokens, chunk])
 
     def index(self, elapsed: float, token_hz: float) -> int:
         return token_index(elapsed, token_hz)
@@ -188,10 +197,14 @@ class Controller:
         self.events.transition(old, new, reason)
 
     def fault(self, reason: str, st: LowState | None, now: float) -> None:
-        """Damping now, latched until ``reset``."""
+        """Damping now, latched until ``reset``; the running motion and every prompt still
+        waiting are preempted (none starts after the reset)."""
         if self.mode != Mode.DAMP:
             self.fault_reason = reason
             self._end_motion("preempted", f"fault: {reason}", now)
+            for m in list(self.pending.values()):  # never start them after a reset
+                self.pending.pop(m.id)
+                self.events.prompt("preempted", m, f"fault: {reason}", now)
             self._go(Mode.DAMP, reason)
         self._send_damping(st)
 
@@ -231,12 +244,17 @@ class Controller:
         now: float,
         first_token_ms: float = -1.0,
         full_latent_ms: float = -1.0,
+        stages: dict | None = None,
     ) -> None:
         """Generated tokens for the idle latent (``prompt=None``) or a prompt."""
         if prompt is None:
             m = self.idle
         else:
             m = self.pending.setdefault(prompt.id, Motion(prompt=prompt))
+        if stages:
+            m.stages = dict(stages)
+            if not m.stages_first and len(chunk):
+                m.stages_first = dict(stages)
         if len(chunk):
             m.add(chunk)
         if first_token_ms >= 0 and m.first_token_ms < 0:

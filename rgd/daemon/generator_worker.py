@@ -1,7 +1,11 @@
-"""The generator worker: text -> latent tokens in a separate process, off the control path.
+"""The generator worker: text -> latent tokens (or, with the explicit pipeline, -> decoded,
+retargeted reference targets) in a separate process, off the control path.
 
-The control loop never waits for it. Requests go down a queue; tokens come back in chunks as
-the generator finalizes them (temporal order), so a motion starts after its first chunk.
+The control loop never waits for it. Requests go down a queue; rows come back in chunks as
+the pipeline (``rgd.daemon.pipeline``) finalizes them: latent tokens in temporal order as the
+generator makes them, so a motion starts after its first chunk; the explicit pipeline's
+reference rows in one chunk once decoding and retargeting are done. Every chunk carries the
+stage timings so far (text encoding, generation, decoding, retargeting).
 The newest request wins: older ones still waiting are skipped, and a generation in progress
 is abandoned as soon as a newer request is queued.
 """
@@ -29,7 +33,13 @@ class GenRequest:
 
 
 def _worker_main(
-    artifacts: str, idle: GenRequest, req_q: mp.Queue, out_q: mp.Queue, nice: int
+    artifacts: str,
+    idle: GenRequest,
+    req_q: mp.Queue,
+    out_q: mp.Queue,
+    nice: int,
+    pipeline: str = "latent",
+    retarget: str = "fast",
 ) -> None:
     from rgd.procutil import die_with_parent
 
@@ -43,11 +53,13 @@ def _worker_main(
     torch.set_num_threads(1)
     try:
         from policies.artifact import load_artifact
+        from rgd.daemon.pipeline import PromptPipeline
 
-        gen = load_artifact(artifacts).generator
+        gen = PromptPipeline(load_artifact(artifacts), pipeline, retarget)
         t0 = time.monotonic()
-        tokens = np.asarray(gen.generate(idle.text, idle.duration_s, idle.seed), np.float32)
-        out_q.put(("ready", idle.id, {"tokens": tokens, "ms": (time.monotonic() - t0) * 1e3}))
+        tokens, stages = gen.run(idle.text, idle.duration_s, idle.seed)
+        ms = (time.monotonic() - t0) * 1e3
+        out_q.put(("ready", idle.id, {"tokens": tokens, "ms": ms, "stages": stages}))
     except Exception as e:
         out_q.put(("fatal", "", {"error": f"{type(e).__name__}: {e}"}))
         return
@@ -76,13 +88,15 @@ def _generate(gen, req: GenRequest, req_q: mp.Queue, out_q: mp.Queue) -> list:
     """Stream one request; returns requests that arrived meanwhile (which abandon it)."""
     n = 0
     first_ms = -1.0
+    stages: dict[str, float] = {}
     try:
-        for chunk in gen.stream(req.text, req.duration_s, req.seed):
+        for chunk, stages in gen.stream(req.text, req.duration_s, req.seed):
             chunk = np.asarray(chunk, dtype=np.float32)
             n += len(chunk)
             if first_ms < 0:
                 first_ms = (time.monotonic() - req.t_sent) * 1e3
-            out_q.put(("chunk", req.id, {"tokens": chunk, "first_token_ms": first_ms}))
+            info = {"tokens": chunk, "first_token_ms": first_ms, "stages": stages}
+            out_q.put(("chunk", req.id, info))
             arrived = _drain(req_q)
             if arrived:
                 newest = next((r.id for r in reversed(arrived) if r is not None), "")
@@ -99,27 +113,60 @@ def _generate(gen, req: GenRequest, req_q: mp.Queue, out_q: mp.Queue) -> list:
         return []
     full_ms = (time.monotonic() - req.t_sent) * 1e3
     out_q.put(
-        ("done", req.id, {"n_tokens": n, "full_latent_ms": full_ms, "first_token_ms": first_ms})
-    )
+        (
+            "done",
+            req.id,
+            {"n_tokens": n, "full_latent_ms": full_ms, "first_token_ms": first_ms,
+             "stages": stages},
+        )
+    )  # fmt: skip
     return []
+
+
+THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _one_thread_env():
+    """The worker's numerical libraries on one thread each: the explicit pipeline's
+    retargeting (numpy, mink) would otherwise spread over every core and take CPU from the
+    control loop and the robot."""
+    old = {k: os.environ.get(k) for k in THREAD_VARS}
+    os.environ.update(dict.fromkeys(THREAD_VARS, "1"))
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 class GeneratorWorker:
     """Parent-side handle of the worker process."""
 
-    def __init__(self, artifacts: str, idle: GenRequest, nice: int = 10):
-        """Starts the process; it loads the artifact, generates the idle latent once
-        (reported as "ready" with its tokens) and then serves requests."""
+    def __init__(
+        self,
+        artifacts: str,
+        idle: GenRequest,
+        nice: int = 10,
+        pipeline: str = "latent",
+        retarget: str = "fast",
+    ):
+        """Starts the process; it loads the artifact, runs the idle prompt through the
+        pipeline once (reported as "ready" with its rows) and then serves requests."""
         ctx = mp.get_context("spawn")
         self.req_q: mp.Queue = ctx.Queue()
         self.out_q: mp.Queue = ctx.Queue()
         self.proc = ctx.Process(
             target=_worker_main,
-            args=(artifacts, idle, self.req_q, self.out_q, nice),
+            args=(artifacts, idle, self.req_q, self.out_q, nice, pipeline, retarget),
             name="rgd-generator",
             daemon=True,
         )
-        self.proc.start()
+        with _one_thread_env():  # read by the child's BLAS/OpenMP at import
+            self.proc.start()
         self.ready = False
         self.busy: set[str] = set()
 

@@ -87,6 +87,35 @@ def precheck(cfg: ServeConfig) -> None:
         check_files(m, path)
     except (ArtifactError, OSError) as e:
         raise StartupError(f"cannot load artifact {cfg.artifacts}: {e}", code=2) from None
+    why = pipeline_mismatch(cfg.pipeline, m)
+    if why:
+        raise StartupError(f"cannot run --pipeline {cfg.pipeline} on {cfg.artifacts}: {why}", 2)
+
+
+def pipeline_mismatch(pipeline: str, m) -> str | None:
+    """Why an artifact cannot serve ``pipeline`` (None when it can): the explicit pipeline
+    needs an explicit-reference student (``manifest.student.condition == "reference"``) and a
+    HumanML3D decoder; the latent pipeline a latent-conditioned student."""
+    kind, cond = m.student.kind, m.student.condition
+    if pipeline == "explicit":
+        if cond != "reference":
+            return (
+                f"manifest.student.kind is {kind!r} (condition {cond!r}); the explicit "
+                "pipeline needs an explicit-reference student (condition 'reference')"
+            )
+        if m.decoder is None:
+            return "manifest.decoder is missing; the explicit pipeline decodes the latents"
+        if m.decoder.feature_dim != 263:
+            return (
+                f"manifest.decoder.feature_dim is {m.decoder.feature_dim}; the explicit "
+                "pipeline converts HumanML3D features (263) to joints"
+            )
+    elif cond != "latent":
+        return (
+            f"manifest.student.kind is {kind!r} (condition {cond!r}); the latent pipeline "
+            "needs a latent-conditioned student (use --pipeline explicit)"
+        )
+    return None
 
 
 def load(cfg: ServeConfig):
@@ -139,7 +168,13 @@ class Daemon:
     # ------------------------------------------------------------------ Events sink
     def transition(self, old: Mode, new: Mode, reason: str) -> None:
         log(f"{old.name} -> {new.name}: {reason}")
-        self.publish_status(time.monotonic())
+        now = time.monotonic()
+        if new == Mode.DAMP:  # prompts still being generated end too: none starts after reset
+            for pid, p in list(self.prompts.items()):
+                self.prompts.pop(pid)
+                self._event("preempted", pid, f"fault: {reason}", (now - p.rx_time) * 1e3)
+                log(f"prompt {pid} preempted: fault: {reason}")
+        self.publish_status(now)
 
     def prompt(self, kind: str, motion: Motion, reason: str, now: float) -> None:
         p = motion.prompt
@@ -155,6 +190,7 @@ class Daemon:
             motion.first_token_ms,
             motion.full_latent_ms,
             len(motion.tokens) / self.spec.token_hz,
+            motion.stages_first if kind == "started" else motion.stages,
         )
         log(f"prompt {p.id} {kind}{': ' + reason if reason else ''}")
 
@@ -167,12 +203,19 @@ class Daemon:
         first_ms: float = -1.0,
         full_ms: float = -1.0,
         motion_s: float = -1.0,
+        stages: dict | None = None,
     ) -> None:
         ev = T.prompt_event_t()
         ev.utime = time.time_ns() // 1000
         ev.id, ev.kind, ev.reason = pid, EVENT_KINDS[kind], reason
         ev.since_prompt_ms, ev.first_token_ms, ev.full_latent_ms = since_ms, first_ms, full_ms
         ev.motion_s = motion_s
+        ev.pipeline = self.cfg.pipeline
+        st = stages or {}
+        ev.text_ms = float(st.get("text", -1.0))
+        ev.generate_ms = float(st.get("generate", -1.0))
+        ev.decode_ms = float(st.get("decode", -1.0))
+        ev.retarget_ms = float(st.get("retarget", -1.0))
         self.link.publish_msg(protocol.PROMPT_EVENT, ev)
 
     # ------------------------------------------------------------------ start / stop
@@ -189,12 +232,16 @@ class Daemon:
         idle = GenRequest(
             "__idle__", cfg.idle_prompt, cfg.idle_duration_s, cfg.seed, time.monotonic()
         )
-        self.worker = GeneratorWorker(cfg.artifacts, idle, nice=cfg.generator_nice)
+        self.worker = GeneratorWorker(
+            cfg.artifacts, idle, cfg.generator_nice, cfg.pipeline, cfg.retarget
+        )
         self.ctrl = Controller(
             self.art.student, self.spec, cfg, self.link, self, link_fault=self._link_fault
         )
         log(
-            f"artifact {self.art.manifest.name!r}, {cfg.rate_hz:g} Hz, source {self.source_id:x}, "
+            f"artifact {self.art.manifest.name!r}, pipeline {cfg.pipeline}"
+            + (f" (retarget {cfg.retarget})" if cfg.pipeline == "explicit" else "")
+            + f", {cfg.rate_hz:g} Hz, source {self.source_id:x}, "
             f"lcm {cfg.lcm_url}, log {self.writer.path or 'off'}"
         )
 
@@ -355,7 +402,10 @@ class Daemon:
         if kind == "ready":
             ctrl.on_tokens(None, info["tokens"], True, now)
             self.generator_state = "ready"
-            log(f"generator ready; idle latent {len(info['tokens'])} tokens in {info['ms']:.0f} ms")
+            log(
+                f"generator ready ({self.cfg.pipeline} pipeline); idle motion "
+                f"{len(info['tokens'])} rows in {info['ms']:.0f} ms"
+            )
             return
         if kind == "fatal":
             self.generator_state = f"unavailable: {info['error']}"
@@ -365,7 +415,14 @@ class Daemon:
         if p is None:
             return
         if kind == "chunk":
-            ctrl.on_tokens(p, info["tokens"], False, now, first_token_ms=info["first_token_ms"])
+            ctrl.on_tokens(
+                p,
+                info["tokens"],
+                False,
+                now,
+                first_token_ms=info["first_token_ms"],
+                stages=info.get("stages"),
+            )
         elif kind == "done":
             ctrl.on_tokens(
                 p,
@@ -373,6 +430,7 @@ class Daemon:
                 True,
                 now,
                 full_latent_ms=info["full_latent_ms"],
+                stages=info.get("stages"),
             )
         elif kind == "abandoned":
             ctrl.abandon(p, info["reason"], now)

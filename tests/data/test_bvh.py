@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from sim.human_features import bone_lengths
 from train.data.bvh import (
     BVHError,
     caption_from_name,
@@ -19,7 +20,6 @@ from train.data.bvh import (
     read_labels,
     resample,
 )
-from train.data.features import bone_lengths
 from train.data.humanml3d import HumanML3DDataset, read_clip
 
 TINY = """HIERARCHY

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from train.data.features import (
+from sim.human_features import (
     FEATURE_GROUPS,
     bone_lengths,
     features_to_joints,
@@ -14,7 +14,7 @@ from train.data.features import (
     qbetween,
     qrot,
 )
-from train.data.skeleton import BONE_LENGTHS
+from sim.human_skeleton import BONE_LENGTHS
 
 CLIP = "012314"
 

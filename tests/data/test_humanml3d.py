@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from train.data.features import features_to_joints
+from sim.human_features import features_to_joints
 from train.data.humanml3d import (
     Caption,
     FeatureStats,

@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 
 from sim.g1_facts import G1, JOINT_ORDER
+from sim.g1_motion import G1Motion
 from sim.g1sim import G1Sim
-from train.data.g1_motion import G1Motion
 
 FPS = 50.0
 _SIM: G1Sim | None = None

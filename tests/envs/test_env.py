@@ -7,8 +7,8 @@ import pytest
 
 from policies.observation import HISTORY_DIM, History, proprio, quat_to_rpy
 from sim.g1_facts import G1
+from sim.geometry import rpy
 from train.envs.config import DRConfig, TerminationConfig, TrackingEnvConfig
-from train.envs.geometry import rpy
 from train.envs.observations import BatchHistory
 from train.envs.tracking_env import NonFiniteError, TrackingEnv
 

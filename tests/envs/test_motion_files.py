@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from sim.g1_facts import G1, JOINT_ORDER
+from sim.g1_motion import MotionFileError
 from tests.conftest import rgd_exe
 from tests.envs.motions import standing, write_dataset
-from train.data.g1_motion import MotionFileError
 from train.envs.motion_lib import MotionLibrary
 
 

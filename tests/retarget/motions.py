@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from train.data import skeleton as sk
+from sim import human_skeleton as sk
 
 FPS = 20.0
 THIGH, SHIN, FOOT = 0.392, 0.429, 0.146

@@ -9,6 +9,8 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 
+from sim.g1_motion import G1Motion
+from sim.human_features import joints_to_features
 from tests.conftest import rgd_exe
 from tests.retarget import motions as mo
 from train.data.build import (
@@ -19,8 +21,6 @@ from train.data.build import (
     run_data_import,
     run_data_process,
 )
-from train.data.features import joints_to_features
-from train.data.g1_motion import G1Motion
 from train.data.humanml3d import write_clip, write_split
 from train.retarget.batch import process_folder, status_path
 from train.retarget.config import ProcessConfig

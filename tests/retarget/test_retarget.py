@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from sim.g1_facts import G1, KEY_BODIES
+from sim.g1_motion import G1Motion
 from sim.g1sim import G1Sim
+from sim.retarget import human as hu
+from sim.retarget.api import keybody_error, retarget
+from sim.retarget.config import RetargetConfig
+from sim.retarget.model import Kinematics, g1_dims
 from tests.retarget import motions as mo
-from train.data.g1_motion import G1Motion
-from train.retarget import human as hu
-from train.retarget.api import keybody_error, retarget
-from train.retarget.config import RetargetConfig
 from train.retarget.metrics import foot_sliding
-from train.retarget.model import Kinematics, g1_dims
 
 LH = KEY_BODIES.index("left_wrist_roll_rubber_hand")
 LA, RA = KEY_BODIES.index("left_ankle_roll_link"), KEY_BODIES.index("right_ankle_roll_link")

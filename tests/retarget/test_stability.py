@@ -7,11 +7,11 @@ import pytest
 
 from sim.g1_facts import G1
 from sim.g1_model import home_qpos
+from sim.g1_motion import G1Motion
+from sim.retarget.api import retarget
+from sim.retarget.model import Kinematics
 from tests.retarget import motions as mo
-from train.data.g1_motion import G1Motion
-from train.retarget.api import retarget
 from train.retarget.config import StabilityConfig
-from train.retarget.model import Kinematics
 from train.retarget.stability import check_stability, hull_distance, summarize
 
 ANKLE_PITCH = [G1.joint_index("left_ankle_pitch_joint"), G1.joint_index("right_ankle_pitch_joint")]

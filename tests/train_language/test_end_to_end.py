@@ -87,7 +87,7 @@ def test_evaluation_reports_both_rows(evaluation, runs):
 def test_gallery_renders_decoded_skeletons(tiny_data, tmp_path):
     import imageio.v3 as iio
 
-    from train.data.features import features_to_joints
+    from sim.human_features import features_to_joints
     from train.language.render import render_pair
 
     clip = load_data(tiny_data).split("test")[0]

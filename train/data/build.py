@@ -297,7 +297,7 @@ def card_markdown(c: dict) -> str:
         "# Dataset card", "",
         f"- source: {src.get('kind')} ({src.get('preset') or src.get('path', '')})",
         f"- human motions (HumanML3D format): `{c['humanml3d_dir']}`",
-        "- G1 reference motions: `g1/` (50 Hz npz, `train.data.g1_motion.G1Motion`)",
+        "- G1 reference motions: `g1/` (50 Hz npz, `sim.g1_motion.G1Motion`)",
         f"- content sha256: `{c['content_sha256']}`",
         f"- created: {c['created']}", "",
         "## Counts", "",
@@ -357,7 +357,7 @@ def load_human_array(path: str | Path):
     """(T,22,3) joints from a joints or a 263-feature ``.npy`` (HumanML3D, 20 fps)."""
     import numpy as np
 
-    from train.data.features import FEATURE_DIM, features_to_joints
+    from sim.human_features import FEATURE_DIM, features_to_joints
 
     a = np.load(path, allow_pickle=False)
     if a.ndim == 3 and a.shape[1:] == (22, 3):
@@ -384,8 +384,8 @@ def _human_for(m, npz: Path, data: Path | None) -> Path | None:
 
 def resolve_show(cfg: DataShowConfig):
     """(G1 motion, human joints or None) for the clip ``cfg.clip`` names."""
-    from train.data.g1_motion import G1Motion
-    from train.retarget.api import retarget
+    from sim.g1_motion import G1Motion
+    from sim.retarget.api import retarget
 
     data = Path(cfg.data) if cfg.data else None
     p = Path(cfg.clip)

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
-from train.data.features import FEET_THRESHOLD, joints_to_features
+from sim.human_features import FEET_THRESHOLD, joints_to_features
+from sim.human_skeleton import BONE_LENGTHS, FPS, JOINT_NAMES, MIRROR, NUM_JOINTS, PARENTS
 from train.data.humanml3d import clip_complete, save_text, write_clip, write_split
-from train.data.skeleton import BONE_LENGTHS, FPS, JOINT_NAMES, MIRROR, NUM_JOINTS, PARENTS
 
 
 class BVHError(ValueError):
@@ -408,7 +408,7 @@ def guess_scale(bvh: BVH, mapping: dict[str, int], units: str | float = "auto") 
 def facing_fix(joints: np.ndarray) -> tuple[np.ndarray, bool]:
     """Mirror a skeleton whose left and right are swapped (left-handed files): seen from the
     hips and shoulders it faces one way, while its toes point the other."""
-    from train.data.features import place_on_ground
+    from sim.human_features import place_on_ground
 
     g = place_on_ground(joints)
     toes = (g[0, [10, 11]] - g[0, [7, 8]])[:, 2].mean()

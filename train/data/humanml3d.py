@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from train.data.features import FEATURE_DIM, FEATURE_GROUPS, features_to_joints
-from train.data.skeleton import FPS
+from sim.human_features import FEATURE_DIM, FEATURE_GROUPS, features_to_joints
+from sim.human_skeleton import FPS
 
 FEATS_DIR, JOINTS_DIR, TEXTS_DIR, META_DIR = "new_joint_vecs", "new_joints", "texts", "meta"
 SPLITS = ("train", "val", "test")

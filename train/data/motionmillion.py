@@ -32,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from train.data.features import joints_to_features, quat_to_matrix, swing_ik
+from sim.human_features import joints_to_features, quat_to_matrix, swing_ik
+from sim.human_skeleton import FPS, NUM_JOINTS
 from train.data.humanml3d import (
     HumanML3DDataset,
     Rejection,
@@ -43,7 +44,6 @@ from train.data.humanml3d import (
     write_clip,
     write_split,
 )
-from train.data.skeleton import FPS, NUM_JOINTS
 
 MM_DIM = 8 + NUM_JOINTS * 12  # 272
 MM_FPS = 30.0

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from train.data.g1_motion import G1_MOTION_FPS, G1Motion, MotionFileError
-from train.envs.geometry import angular_velocity_local, linear_velocity, rpy
+from sim.g1_motion import G1_MOTION_FPS, G1Motion, MotionFileError
+from sim.geometry import angular_velocity_local, linear_velocity, rpy
 
 G1_DIR = "g1"
 

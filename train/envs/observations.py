@@ -8,10 +8,8 @@ Teacher privileged information (62), measured at the current frame f:
   q^_f - q (23); key-body offsets p^_f - p (12 x 3) rotated into the robot's heading frame;
   pelvis linear velocity in the pelvis frame (3).
 Teacher reference target (69), the reference at the next frame f + 1 (what the action aims
-at): q^ (23); key bodies relative to the reference pelvis, in the reference heading frame
-(12 x 3); reference pelvis linear velocity, pelvis frame (3); reference pelvis angular
-velocity, pelvis frame (3); reference roll, pitch and yaw, yaw relative to the clip's first
-heading as the proprioception's yaw is (3); reference pelvis height (1).
+at): ``policies.observation.reference`` (the one definition; the daemon's explicit pipeline
+builds the explicit student's condition with it too).
 Critic extras (26): friction, per-joint P-gain factor (23), foot contacts (2).
 """
 
@@ -20,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from policies.observation import HISTORY_LEN, PROPRIO_DIM, proprio
-from train.envs.geometry import quat_to_mat, rotate, rpy, wrap, yaw_mat_inv
+from sim.geometry import quat_to_mat, rotate, rpy, yaw_mat_inv
 
 CRITIC_EXTRA_DIM = 1 + 23 + 2
 
@@ -84,24 +82,3 @@ def privileged(
     dkb = rotate(yaw_mat_inv(yaw), ref_keybody - keybody).reshape(len(q), -1)
     v_body = np.einsum("nji,nj->ni", quat_to_mat(root_quat), root_lin_vel)
     return np.concatenate([ref_q - q, dkb, v_body], axis=1)
-
-
-def reference(
-    ref_q: np.ndarray,
-    ref_keybody: np.ndarray,
-    ref_root_pos: np.ndarray,
-    ref_root_quat: np.ndarray,
-    ref_root_lin_vel: np.ndarray,
-    ref_root_ang_vel: np.ndarray,
-    ref_rpy: np.ndarray,
-    yaw_ref: np.ndarray,
-) -> np.ndarray:
-    """(N, 69) reference target (see the module docstring)."""
-    n = len(ref_q)
-    local = rotate(yaw_mat_inv(ref_rpy[:, 2]), ref_keybody - ref_root_pos[:, None, :])
-    v_body = np.einsum("nji,nj->ni", quat_to_mat(ref_root_quat), ref_root_lin_vel)
-    att = np.stack([ref_rpy[:, 0], ref_rpy[:, 1], wrap(ref_rpy[:, 2] - yaw_ref)], axis=1)
-    return np.concatenate(
-        [ref_q, local.reshape(n, -1), v_body, ref_root_ang_vel, att, ref_root_pos[:, 2:3]],
-        axis=1,
-    )

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from policies.observation import ACTION_SCALE, CONTROL_HZ, q_to_action
+from policies.observation import ACTION_SCALE, CONTROL_HZ, q_to_action, reference
 from sim.batch import G1SimBatch, PDCommand
 from sim.g1_facts import G1
 from train.envs import observations as ob
@@ -188,7 +188,7 @@ class TrackingEnv:
         priv = ob.privileged(
             q, now["q"], s["keybody_pos"], now["keybody"], s["qpos"][:, 3:7], s["qvel"][:, 0:3]
         )
-        refo = ob.reference(
+        refo = reference(
             nxt["q"], nxt["keybody"], nxt["root_pos"], nxt["root_quat"], nxt["root_lin_vel"],
             nxt["root_ang_vel"], nxt["rpy"], self.yaw_ref[ids],
         )  # fmt: skip

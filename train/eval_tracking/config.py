@@ -28,6 +28,15 @@ class EvalTrackingConfig(RgdConfig):
         "(as deployment), or encoded from the clip (needs --autoencoder).",
     )
     autoencoder: str | None = Field(None, description="Autoencoder run for latents=encode.")
+    reference: Literal["clip", "pipeline"] = Field(
+        "clip",
+        description="In-process, explicit-reference students: track the clip's own reference "
+        "(clip), or the one the explicit pipeline makes from the caption (pipeline: generate, "
+        "decode, retarget, as `rgd serve --pipeline explicit`; through LCM it always is).",
+    )
+    retarget: Literal["fast", "phc"] = Field(
+        "fast", description="Explicit pipeline: retargeting setting (fast or phc)."
+    )
     json_path: str | None = Field(None, description="Write the results to this JSON.")
     video_dir: str | None = Field(None, description="MP4s of the best and worst clip here.")
     seed: int = Field(0, ge=0, description="Generation seed (clip k uses seed + k).")

@@ -24,8 +24,18 @@ from train.student.latents import ClipLatents, build_latents
 from train.teacher.evaluate import Act, record_clips
 
 
-def artifact_act(art, latents: ClipLatents | None) -> Act:
-    """Joint targets of the artifact's student for every env (zero DDIM noise)."""
+def artifact_act(
+    art,
+    latents: ClipLatents | None,
+    references: list[np.ndarray] | None = None,
+    steps: int | None = None,
+) -> Act:
+    """Joint targets of the artifact's student for every env (zero DDIM noise).
+
+    An explicit-reference student sees the env's reference target of its clip, or, with
+    ``references`` (one (T, 69) array per clip, ``rgd.daemon.pipeline``), the row of the
+    pipeline's own reference at the env's frame (held at its last row). ``steps``: DDIM
+    steps other than the manifest's (one of the student's ``table_steps``)."""
     module = art.student.module
     explicit = art.manifest.student.condition == "reference"
     home = np.asarray(art.manifest.home_q)
@@ -35,12 +45,17 @@ def artifact_act(art, latents: ClipLatents | None) -> Act:
 
     def act(env: TrackingEnv) -> np.ndarray:
         hist = torch.from_numpy(env.student_obs())
-        if explicit:
+        if explicit and references is not None:
+            cond = np.stack([references[c][min(f, len(references[c]) - 1)]
+                             for c, f in zip(env.clip, env.frame, strict=True)])  # fmt: skip
+            cond = cond.astype(np.float32)
+        elif explicit:
             cond = env.obs[:, -REFERENCE_DIM:].astype(np.float32)
         else:
             cond = latents.tokens(env.clip, np.zeros(env.n, np.int64), env.frame)
+        c, n = torch.from_numpy(cond), torch.zeros(env.n, ACTION_DIM)
         with torch.inference_mode():
-            a = module(hist, torch.from_numpy(cond), torch.zeros(env.n, ACTION_DIM))
+            a = module(hist, c, n) if steps is None else module.act_steps(hist, c, n, steps)
         return home + scale * a.double().numpy()
 
     return act
@@ -63,10 +78,28 @@ def clip_latents(art, motions, cfg, data: str) -> ClipLatents | None:
     return ClipLatents(seqs, fps=50.0, sources=("generate",))
 
 
-def run_inprocess(art, lib: MotionLibrary, motions, cfg, data: str) -> dict[int, dict]:
+def pipeline_references(art, motions, lib: MotionLibrary, cfg) -> list[np.ndarray]:
+    """The explicit pipeline's reference of every clip, from its caption and duration (the
+    prompt ``rgd eval tracking --through-lcm`` sends)."""
+    from rgd.daemon.pipeline import PromptPipeline
+
+    pipe = PromptPipeline(art, "explicit", cfg.retarget)
+    out = []
+    for k, m in enumerate(motions):
+        text = m.captions[0] if m.captions else m.name.replace("_", " ")
+        rows, _ = pipe.run(text, float(lib.length[k]) / lib.fps, cfg.seed + k)
+        out.append(rows)
+    return out
+
+
+def run_inprocess(
+    art, lib: MotionLibrary, motions, cfg, data: str, steps: int | None = None
+) -> dict[int, dict]:
     """Records (``train.eval_tracking.report``) of every clip of ``lib``."""
     latents = clip_latents(art, motions, cfg, data)
+    refs = None
+    if art.manifest.student.condition == "reference" and cfg.reference == "pipeline":
+        refs = pipeline_references(art, motions, lib, cfg)
     env_cfg = TrackingEnvConfig(residual=False, seed=cfg.seed)
-    return record_clips(
-        artifact_act(art, latents), lib, env_cfg, list(range(lib.num_clips)), cfg.max_envs
-    )
+    act = artifact_act(art, latents, refs, steps)
+    return record_clips(act, lib, env_cfg, list(range(lib.num_clips)), cfg.max_envs)

@@ -2,13 +2,14 @@
 command latency as a child) over LCM, each clip driven from its caption and duration as
 ``rgd prompt "CAPTION" --duration T`` drives it.
 
-One session (sim + daemon, ``rgd.daemon.harness.DaemonProcess``) runs clips one after the
-other while it is healthy; a session whose robot fell or faulted is stopped and the next clip
-gets a fresh one. The daemon's session log holds every message; from it, per clip: the
-``started`` event's time t0, then per reference frame k (50 Hz) the privileged sim truth
-(``G1_SIM_TRUTH``: pelvis pose, key bodies) and the measured joints (``G1_LOWSTATE``) nearest
-to t0 + k / 50 s. The reference is moved to where the robot stood at t0
-(``report.align_reference``) and compared frame by frame.
+An explicit-reference student's session runs ``rgd serve --pipeline explicit`` (decode,
+retarget, track). One session (sim + daemon, ``rgd.daemon.harness.DaemonProcess``) runs
+clips one after the other while it is healthy; a session whose robot fell or faulted is
+stopped and the next clip gets a fresh one. The daemon's session log holds every message;
+from it, per clip: the ``started`` event's time t0, then per reference frame k (50 Hz) the
+privileged sim truth (``G1_SIM_TRUTH``: pelvis pose, key bodies) and the measured joints
+(``G1_LOWSTATE``) nearest to t0 + k / 50 s. The reference is moved to where the robot stood
+at t0 (``report.align_reference``) and compared frame by frame.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from policies.manifest import read_manifest
 from rgd import protocol
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
@@ -26,6 +28,7 @@ from train.envs.motion_lib import MotionLibrary
 from train.eval_tracking.report import align_reference
 
 FPS = 50.0
+START_ATTEMPTS = 3  # sessions tried before a clip's run gives up
 
 
 def _nearest(stamps: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -59,9 +62,13 @@ def session_records(log: Path, runs: list[dict], lib: MotionLibrary) -> dict[int
 
 class _Session:
     def __init__(self, cfg, log_dir: Path):
-        sim_args = ("--gantry",) if cfg.gantry else ()
+        # on the gantry (a test rig), as in the end-to-end tests, a 0.5 s motor timeout keeps a
+        # CPU-starved machine from tripping the robot's command timeout
+        sim_args = ("--gantry", "--motor-timeout", "0.5") if cfg.gantry else ()
         self.log_dir = log_dir
-        self.d = DaemonProcess(cfg.artifacts, cfg.lcm_url, log_dir, sim_args=sim_args)
+        explicit = read_manifest(Path(cfg.artifacts)).student.condition == "reference"
+        extra = ("--pipeline", "explicit", "--retarget", cfg.retarget) if explicit else ()
+        self.d = DaemonProcess(cfg.artifacts, cfg.lcm_url, log_dir, extra, sim_args=sim_args)
         self.d.__enter__()
         self.runs: list[dict] = []
         try:
@@ -99,9 +106,17 @@ def run_through_lcm(
 
     try:
         for c, m in enumerate(motions):
-            if sess is None:
-                sess = _Session(cfg, log_root / f"session_{k:03d}")
-                k += 1
+            for attempt in range(START_ATTEMPTS):
+                if sess is not None:
+                    break
+                try:
+                    sess = _Session(cfg, log_root / f"session_{k:03d}")
+                except (TimeoutError, RuntimeError) as e:  # e.g. a stale-state fault on a busy
+                    if attempt == START_ATTEMPTS - 1:  # machine before IDLE: a fresh session
+                        raise
+                    echo(f"session {k} did not reach IDLE ({e}); starting another")
+                finally:
+                    k += 1
             text = m.captions[0] if m.captions else m.name.replace("_", " ")
             dur = float(lib.length[c]) / FPS
             echo(f"clip {c + 1}/{len(motions)} {m.name}: {text!r} ({dur:.1f} s)")

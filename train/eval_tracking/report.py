@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from train.envs.geometry import quat_mul, rpy
+from sim.geometry import quat_mul, rpy
 from train.metrics.tracking import ClipMetrics, clip_metrics, summarize
 
 HEADLINE = ("clips", "success", "e_mpjpe", "e_mpkpe")

@@ -58,7 +58,8 @@ def run_eval_tracking(cfg: EvalTrackingConfig, echo=lambda m: None) -> dict:
         from train.eval_tracking.inprocess import run_inprocess
 
         latent = manifest.student.condition == "latent" and cfg.latents == "generate"
-        art = load_artifact(cfg.artifacts, load_generator=latent)
+        pipe = manifest.student.condition == "reference" and cfg.reference == "pipeline"
+        art = load_artifact(cfg.artifacts, load_generator=latent or pipe)
         echo(f"tracking {lib.num_clips} clips in-process")
         records = run_inprocess(art, lib, motions, cfg, data)
         mode = "in_process"
@@ -72,6 +73,10 @@ def run_eval_tracking(cfg: EvalTrackingConfig, echo=lambda m: None) -> dict:
         "mode": mode, "artifact": str(cfg.artifacts), "artifact_name": manifest.name,
         "student": manifest.student.kind, "condition": manifest.student.condition,
         "latents": "generate" if cfg.through_lcm else cfg.latents,
+        "reference": (
+            None if manifest.student.condition != "reference"
+            else "pipeline" if cfg.through_lcm else cfg.reference
+        ),
         "data": data, "split": cfg.split, "not_run": {lib.names[c]: r for c, r in missing.items()},
         "config": cfg.model_dump(mode="json"),
     }  # fmt: skip

@@ -33,7 +33,7 @@ def normalized(data: LanguageData, split: str) -> list[Tensor]:
 def joints_of(raw: np.ndarray) -> np.ndarray | None:
     """22 joint positions of raw features (263 or 272 layout), None for other layouts."""
     if raw.shape[1] == 263:
-        from train.data.features import features_to_joints
+        from sim.human_features import features_to_joints
 
         return features_to_joints(raw)
     if raw.shape[1] == 272:

@@ -29,7 +29,7 @@ UNIT = 4  # motion lengths are multiples of the conv encoder's downsampling
 def feature_groups(feature_dim: int, kept: int) -> dict[str, slice] | None:
     """Groups sharing one std (HumanML3D's convention) for the kept dimensions."""
     if feature_dim == 263:
-        from train.data.features import FEATURE_GROUPS
+        from sim.human_features import FEATURE_GROUPS
 
         return {k: v for k, v in FEATURE_GROUPS.items() if v.stop <= kept}
     if feature_dim == 272:

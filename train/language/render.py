@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from train.data.skeleton import KINEMATIC_CHAIN
+from sim.human_skeleton import KINEMATIC_CHAIN
 
 COLORS = ("tab:red", "tab:blue", "black", "tab:red", "tab:blue")  # r leg, l leg, spine, arms
 

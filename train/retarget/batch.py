@@ -62,7 +62,7 @@ def load_human(hml_root: Path, name: str, min_frames: int):
     """(joints (T,22,3), captions, meta) of one clip, or a rejection reason naming the file."""
     import numpy as np
 
-    from train.data.features import FEATURE_DIM, features_to_joints
+    from sim.human_features import FEATURE_DIM, features_to_joints
     from train.data.humanml3d import FEATS_DIR, JOINTS_DIR, TEXTS_DIR, load_features, read_meta
     from train.data.humanml3d import read_texts as read_caps
 
@@ -91,9 +91,9 @@ def load_human(hml_root: Path, name: str, min_frames: int):
 
 def process_clip(job: ClipJob) -> dict:
     """Load, retarget, filter and write one clip; returns (and records) its status."""
-    from train.data.g1_motion import MotionFileError
-    from train.retarget.api import retarget
-    from train.retarget.human import HumanMotionError
+    from sim.g1_motion import MotionFileError
+    from sim.retarget.api import retarget
+    from sim.retarget.human import HumanMotionError
     from train.retarget.metrics import foot_sliding
     from train.retarget.stability import check_stability
 

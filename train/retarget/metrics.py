@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from sim.g1_facts import KEY_BODIES
-from train.data.g1_motion import G1Motion
-from train.retarget.model import ANKLES
+from sim.g1_motion import G1Motion
+from sim.retarget.model import ANKLES
 
 FOOT_KEYS = tuple(KEY_BODIES.index(a) for a in ANKLES)
 

@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from train.data.g1_motion import G1Motion
-from train.retarget import human as hu
+from sim.g1_motion import G1Motion
+from sim.retarget import human as hu
+from sim.retarget.model import Kinematics
 from train.retarget.config import StabilityConfig
-from train.retarget.model import Kinematics
 
 G = 9.81
 

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
+from sim import human_skeleton as sk
+from sim.g1_motion import G1Motion
 from sim.render import VideoWriter  # sets MUJOCO_GL=egl when there is no display
-from train.data import skeleton as sk
-from train.data.g1_motion import G1Motion
-from train.retarget import human as hu
-from train.retarget.model import qpos_adr, retarget_model
+from sim.retarget import human as hu
+from sim.retarget.model import qpos_adr, retarget_model
 
 BONE_RGBA = np.array([0.95, 0.55, 0.2, 1.0], dtype=np.float32)
 JOINT_RGBA = np.array([0.9, 0.9, 0.9, 1.0], dtype=np.float32)

@@ -25,7 +25,7 @@ import torch
 
 from policies.observation import LATENT_DIM, TOKEN_HZ
 from rgd.daemon.controller import token_slot
-from train.data.g1_motion import G1Motion
+from sim.g1_motion import G1Motion
 from train.envs.motion_lib import motion_paths
 
 

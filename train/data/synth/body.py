@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from train.data.skeleton import BONE_LENGTHS, NUM_JOINTS
+from sim.human_skeleton import BONE_LENGTHS, NUM_JOINTS
 
 # rest bone directions (not HumanML3D's RAW_OFFSETS, which are only IK references): a natural
 # upright trunk with a slight S-curve; limbs are placed by IK, so their rest directions don't matter

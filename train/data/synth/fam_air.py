@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from train.data.skeleton import FPS
+from sim.human_skeleton import FPS
 from train.data.synth.body import SHOULDER_IN_CHEST, SIDES, mv, rot_y
 from train.data.synth.captions import count_word, times_word
 from train.data.synth.family import Family, lerp, other, side_of

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from train.data.features import features_to_joints, joints_to_features
+from sim.human_features import features_to_joints, joints_to_features
 from train.data.humanml3d import (
     FeatureStats,
     clip_complete,

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from train.data.skeleton import FPS
+from sim.human_skeleton import FPS
 from train.data.synth.body import ANKLE_HEIGHT, FLAT_PITCH, LEG, SIDES, foot_vector
 from train.data.synth.motion import (
     ANKLE_Z,

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
-from train.data.skeleton import FPS
+from sim.human_skeleton import FPS
 from train.data.synth.body import (
     ARM,
     FLAT_PITCH,

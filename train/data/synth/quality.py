@@ -7,8 +7,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from train.data.features import bone_lengths
-from train.data.skeleton import BONE_LENGTHS, FOOT_LEFT, FOOT_RIGHT
+from sim.human_features import bone_lengths
+from sim.human_skeleton import BONE_LENGTHS, FOOT_LEFT, FOOT_RIGHT
 
 FEET = (*FOOT_LEFT, *FOOT_RIGHT)  # left ankle, left toe, right ankle, right toe
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from train.data.skeleton import KINEMATIC_CHAIN
+from sim.human_skeleton import KINEMATIC_CHAIN
 
 
 def render_strip(joints: np.ndarray, path: str | Path, title: str = "", panels: int = 8) -> Path:

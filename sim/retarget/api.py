@@ -7,12 +7,12 @@ from typing import Literal
 
 import numpy as np
 
-from train.data.g1_motion import G1_MOTION_FPS, G1Motion
-from train.retarget import human as hu
-from train.retarget.config import RetargetConfig
-from train.retarget.model import Kinematics
-from train.retarget.post import finish
-from train.retarget.scaling import Targets, scale_to_g1
+from sim.g1_motion import G1_MOTION_FPS, G1Motion
+from sim.retarget import human as hu
+from sim.retarget.config import RetargetConfig
+from sim.retarget.model import Kinematics
+from sim.retarget.post import finish
+from sim.retarget.scaling import Targets, scale_to_g1
 
 Setting = Literal["fast", "phc"]
 _CACHE: dict[tuple[str, str], object] = {}
@@ -40,15 +40,15 @@ def prepare(joints: np.ndarray, fps: float, cfg: RetargetConfig) -> Targets:
 
 
 def _fast(tg: Targets, cfg: RetargetConfig):
-    from train.retarget.ik import FastIK
+    from sim.retarget.ik import FastIK
 
     ik = _cached("fast", cfg, FastIK)
     return ik.split(ik.solve(tg)), {}
 
 
 def _phc(tg: Targets, cfg: RetargetConfig):
-    from train.retarget.ik import initial_qpos, quat_to_rot, rot_to_quat
-    from train.retarget.phc import PHCOptimizer
+    from sim.retarget.ik import initial_qpos, quat_to_rot, rot_to_quat
+    from sim.retarget.phc import PHCOptimizer
 
     t = tg.num_frames
     if cfg.phc_init == "fast":

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from train.data.skeleton import (
+from sim.human_skeleton import (
     BONE_LENGTHS,
     FOOT_LEFT,
     FOOT_RIGHT,
@@ -337,7 +337,7 @@ def features_to_joints(features: np.ndarray, with_next: bool = False) -> np.ndar
 
 def mirror_joints(joints: np.ndarray) -> np.ndarray:
     """Mirror a motion left <-> right (x -> -x and swap the paired joints)."""
-    from train.data.skeleton import MIRROR
+    from sim.human_skeleton import MIRROR
 
     out = np.asarray(joints)[:, list(MIRROR)].copy()
     out[..., 0] *= -1.0

@@ -13,10 +13,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from sim import human_skeleton as sk
 from sim.g1_facts import KEY_BODIES
-from train.data import skeleton as sk
-from train.retarget import human as hu
-from train.retarget.model import G1Dims, g1_dims
+from sim.retarget import human as hu
+from sim.retarget.model import G1Dims, g1_dims
 
 J = sk.JOINT_NAMES.index
 LEG = {"hip": ("left_hip", "right_hip"), "knee": ("left_knee", "right_knee")}

@@ -15,9 +15,9 @@ import numpy as np
 
 from sim.g1_facts import G1
 from sim.g1_model import home_qpos
-from train.retarget import model as gm
-from train.retarget.config import RetargetConfig
-from train.retarget.scaling import Targets
+from sim.retarget import model as gm
+from sim.retarget.config import RetargetConfig
+from sim.retarget.scaling import Targets
 
 SOLVER = "daqp"
 

@@ -12,9 +12,9 @@ import numpy as np
 import torch
 
 from sim.g1_facts import G1
-from train.retarget import model as gm
-from train.retarget.config import RetargetConfig
-from train.retarget.scaling import Targets
+from sim.retarget import model as gm
+from sim.retarget.config import RetargetConfig
+from sim.retarget.scaling import Targets
 
 DT = torch.float32
 

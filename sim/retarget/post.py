@@ -7,10 +7,10 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from sim.g1_facts import G1
-from train.data.g1_motion import G1_MOTION_FPS, G1Motion
-from train.retarget import human as hu
-from train.retarget.config import RetargetConfig
-from train.retarget.model import Kinematics
+from sim.g1_motion import G1_MOTION_FPS, G1Motion
+from sim.retarget import human as hu
+from sim.retarget.config import RetargetConfig
+from sim.retarget.model import Kinematics
 
 
 def continuous_quat(q: np.ndarray) -> np.ndarray:

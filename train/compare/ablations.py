@@ -1,0 +1,278 @@
+"""``rgd eval ablations``: the paper's ablations on this machine.
+
+* Student (Table 4 left): the diffusion student vs the MLP student on the same clips, each
+  with latents generated from the clip's caption by its artifact's generator, in-process
+  (``train.eval_tracking``).
+* Generalization (Table 4 right): the same records split into seen families and
+  ``heldout_families``. It means "families the generator never saw" only when the generator
+  and the student were trained without them.
+* DDIM steps: per step count, the student's tick latency (one thread, p50/p99 over
+  ``latency_iters`` calls) and its tracking success / E_mpkpe; a PNG curve.
+* Causal adaptive sampling (Table 6): two teacher runs (``rgd train teacher``), identical but
+  for ``env.cas.enabled``, evaluated on the held-out split.
+* Experts (1, 3, 5, 7): teacher runs with ``net.num_experts`` set (CAS on; 5 is the CAS run).
+* The generator's diffusion head, MLP vs DiT (Table 5): not run (there is no DiT head in
+  ``policies/``, and it takes two generator trainings); the table says so.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from train.compare.common import commit, machine, md_table, quick_artifact, quick_data, write_json
+from train.compare.config import EvalAblationsConfig
+
+ABLATION_FAMILIES = ("squat", "wave_right", "spin")  # quick data: spin is a held-out family
+HEAD_NOT_RUN = (
+    "not run: compute (no DiT diffusion head in policies/; the comparison needs a DiT head "
+    "and two generator trainings)"
+)
+
+
+def _track(art, data: str, cfg: EvalAblationsConfig, steps: int | None = None) -> dict:
+    """``rgd eval tracking`` in-process (latents generated from the captions), optionally
+    with another DDIM step count; the aggregate with per-clip rows."""
+    from train.envs.motion_lib import MotionLibrary
+    from train.eval_tracking.config import EvalTrackingConfig
+    from train.eval_tracking.inprocess import run_inprocess
+    from train.eval_tracking.report import aggregate, record_metrics
+    from train.student.latents import clip_motions
+
+    tc = EvalTrackingConfig(artifacts=str(art.path), data=data, split=cfg.split,
+                            clips=cfg.clips, seed=cfg.seed)  # fmt: skip
+    lib = MotionLibrary.from_dir(data, cfg.split, cfg.clips)
+    motions = clip_motions(data, cfg.split, cfg.clips)
+    records = run_inprocess(art, lib, motions, tc, data, steps=steps)
+    clips = [record_metrics(lib.names[c], records[c]) for c in range(lib.num_clips)]
+    return aggregate(clips, lib.families)
+
+
+def _mean(rows: list[dict], key: str):
+    v = [r[key] for r in rows if r.get(key) is not None]
+    return float(np.mean(v)) if v else None
+
+
+def split_families(res: dict, heldout: tuple[str, ...]) -> dict:
+    """Success and errors over the seen and the held-out families' clips."""
+    out = {}
+    for name, sel in (("seen", lambda f: f not in heldout), ("heldout", lambda f: f in heldout)):
+        rows = [r for r in res["per_clip"] if sel(r["family"])]
+        out[name] = {
+            "clips": len(rows),
+            "families": sorted({r["family"] for r in rows}),
+            "success": (sum(bool(r["success"]) for r in rows) / len(rows)) if rows else None,
+            "e_mpjpe": _mean(rows, "e_mpjpe"),
+            "e_mpkpe": _mean(rows, "e_mpkpe"),
+        }
+    return out
+
+
+def student_latency(art, steps: int, iters: int) -> dict:
+    """Tick latency of the student at ``steps`` DDIM steps [ms], one thread."""
+    rng = np.random.default_rng(0)
+    h = rng.normal(0, 0.3, art.manifest.history_dim).astype(np.float32)
+    c = rng.normal(0, 1, art.manifest.student.condition_dim).astype(np.float32)
+    n = np.zeros(art.manifest.action_dim, np.float32)
+    for _ in range(20):
+        art.student.act_steps(h, c, n, steps)
+    ts = np.empty(iters)
+    for i in range(iters):
+        t0 = time.perf_counter()
+        art.student.act_steps(h, c, n, steps)
+        ts[i] = time.perf_counter() - t0
+    ms = ts * 1e3
+    return {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)),
+            "mean": float(ms.mean()), "n": iters}  # fmt: skip
+
+
+def ddim_curve(art, data: str, cfg: EvalAblationsConfig, echo) -> list[dict]:
+    have = set(art.student.table_steps)
+    rows = []
+    for k in cfg.ddim_steps:
+        if k not in have:
+            rows.append({"steps": k, "not_run": f"no table for {k} steps in the artifact"})
+            continue
+        echo(f"DDIM {k} steps: latency and tracking ...")
+        res = _track(art, data, cfg, steps=k)
+        rows.append({"steps": k, "latency_ms": student_latency(art, k, cfg.latency_iters),
+                     "success": res["success"], "e_mpjpe": res["e_mpjpe"],
+                     "e_mpkpe": res["e_mpkpe"], "clips": res["clips"]})  # fmt: skip
+    return rows
+
+
+def plot_ddim(rows: list[dict], out: str | Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ran = [r for r in rows if "latency_ms" in r]
+    k = [r["steps"] for r in ran]
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.plot(k, [r["latency_ms"]["p50"] for r in ran], "o-", label="tick latency p50")
+    ax.plot(k, [r["latency_ms"]["p99"] for r in ran], "s--", label="tick latency p99")
+    ax.set(xlabel="DDIM steps", ylabel="student inference per tick [ms]", title=title)
+    ax.set_xscale("log")
+    ax.set_xticks(k, [str(x) for x in k])
+    ax2 = ax.twinx()
+    ax2.plot(k, [r["success"] for r in ran], "^-", color="tab:green", label="success")
+    ax2.plot(k, [r["e_mpkpe"] for r in ran], "v:", color="tab:red", label="E_mpkpe [m]")
+    ax2.set(ylabel="success / E_mpkpe [m]", ylim=(0, max(1.0, *[r["e_mpkpe"] for r in ran])))
+    h1, l1 = ax.get_legend_handles_labels()
+    h2, l2 = ax2.get_legend_handles_labels()
+    ax.legend(h1 + h2, l1 + l2, loc="upper left", fontsize=8)
+    fig.tight_layout()
+    p = Path(out)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    return p
+
+
+def teacher_run(data: str, out: Path, cfg: EvalAblationsConfig, cas: bool, experts: int) -> dict:
+    """One teacher training (``rgd train teacher``), its last held-out evaluation."""
+    import train.teacher.config  # noqa: F401  (registers the presets)
+    from rgd.config import preset
+    from train.teacher.runner import run_train_teacher
+
+    base = preset("train.teacher", cfg.teacher_preset, data=data, out=str(out), seed=cfg.seed)
+    d = base.model_dump()
+    d["env"]["cas"]["enabled"] = cas
+    d["net"]["num_experts"] = experts
+    if cfg.teacher_iters:
+        d.update(stage1_iters=cfg.teacher_iters, stage2_iters=0, eval_every=cfg.teacher_iters)
+    tcfg = type(base).model_validate(d)
+    t0 = time.monotonic()
+    res = run_train_teacher(tcfg)
+    last = res["last"]
+    ev = {k[len("eval/") :]: v for k, v in last.items() if k.startswith("eval/")}
+    return {
+        "cas": cas, "experts": experts, "iterations": res["iteration"], "status": res["status"],
+        "success": ev.get("success"), "e_mpjpe": ev.get("e_mpjpe"), "e_mpkpe": ev.get("e_mpkpe"),
+        "eval_clips": ev.get("clips"), "wall_s": round(time.monotonic() - t0, 1),
+        "env_steps": res["iteration"] * tcfg.env.num_envs * tcfg.ppo.steps_per_env,
+        "run_dir": res["run_dir"],
+    }  # fmt: skip
+
+
+def run_eval_ablations(cfg: EvalAblationsConfig, echo=lambda m: None) -> dict:
+    t_start = time.monotonic()
+    tmp = None if cfg.work_dir else tempfile.TemporaryDirectory(prefix="rgd-ablations-")
+    work = Path(cfg.work_dir or tmp.name)
+    work.mkdir(parents=True, exist_ok=True)
+    try:
+        return _run(cfg, work, echo, t_start)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
+    import torch
+
+    from policies.artifact import load_artifact
+
+    torch.set_num_threads(1)
+    arts = {"diffusion": cfg.diffusion_artifacts, "mlp": cfg.mlp_artifacts}
+    data = cfg.data
+    if not cfg.quick and (data is None or None in arts.values()):
+        raise FileNotFoundError(
+            "pass --data, --diffusion-artifacts and --mlp-artifacts (or --quick)"
+        )
+    if data is None:
+        echo("quick: building a tiny data folder ...")
+        data = quick_data(work / "data", ABLATION_FAMILIES)
+    for kind in arts:
+        if arts[kind] is None:
+            echo(f"quick: an untrained {kind} artifact in {work / f'artifact_{kind}'} ...")
+            arts[kind] = quick_artifact(work / f"artifact_{kind}", kind, cfg.seed)
+    loaded = {k: load_artifact(v) for k, v in arts.items()}
+    for k, a in loaded.items():
+        if a.manifest.student.kind != k:
+            raise ValueError(f"{arts[k]}: its student is {a.manifest.student.kind!r}, not {k!r}")
+    res: dict = {"student": {}, "generalization": {}}
+    for k, a in loaded.items():
+        echo(f"student {k}: tracking in-process ...")
+        r = _track(a, data, cfg)
+        res["student"][k] = {key: r.get(key) for key in ("clips", "success", "e_mpjpe", "e_mpkpe")}
+        res["student"][k]["artifact"] = arts[k]
+        res["student"][k]["per_clip"] = r["per_clip"]
+        res["generalization"][k] = split_families(r, cfg.heldout_families)
+    res["ddim"] = ddim_curve(loaded["diffusion"], data, cfg, echo)
+    if cfg.plot:
+        res["plot"] = str(plot_ddim(res["ddim"], cfg.plot, loaded["diffusion"].manifest.name))
+    runs: dict[tuple[bool, int], dict] = {}
+
+    def teacher(cas: bool, n: int) -> dict:
+        if (cas, n) not in runs:
+            echo(f"teacher ({cfg.teacher_preset}): CAS {'on' if cas else 'off'}, {n} experts ...")
+            runs[(cas, n)] = teacher_run(data, work / f"teacher_cas{int(cas)}_e{n}", cfg, cas, n)
+        return runs[(cas, n)]
+
+    res["cas"] = {"on": teacher(True, 5), "off": teacher(False, 5)} if cfg.cas else None
+    res["experts"] = {str(n): teacher(True, n) for n in cfg.experts}
+    res["head"] = {"not_run": HEAD_NOT_RUN}
+    res.update(data=data, heldout_families=list(cfg.heldout_families), machine=machine(),
+               commit=commit(), config=cfg.model_dump(mode="json"))  # fmt: skip
+    res["markdown"] = markdown(res)
+    res["wall_s"] = round(time.monotonic() - t_start, 1)
+    if cfg.json_path:
+        write_json(res, cfg.json_path)
+    if cfg.markdown:
+        Path(cfg.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(cfg.markdown).write_text(res["markdown"] + "\n")
+    return res
+
+
+def markdown(res: dict) -> str:
+    names = {"diffusion": "Diffusion student", "mlp": "MLP student"}
+    parts = ["**Student (Table 4, left)**", md_table(
+        ["Student", "Clips", "Succ. ↑", "E_mpjpe [rad] ↓", "E_mpkpe [m] ↓"],
+        [[names[k], v["clips"], v["success"], v["e_mpjpe"], v["e_mpkpe"]]
+         for k, v in res["student"].items()],
+    )]  # fmt: skip
+    gen_rows = []
+    for k, g in res["generalization"].items():
+        s, h = g["seen"], g["heldout"]
+        gen_rows.append([names[k], s["clips"], s["success"], s["e_mpkpe"], h["clips"],
+                         h["success"], h["e_mpkpe"]])  # fmt: skip
+    parts += [
+        f"**Generalization (Table 4, right)**: held-out families "
+        f"{', '.join(res['heldout_families']) or '-'}",
+        md_table(["Student", "Seen clips", "Seen succ.", "Seen E_mpkpe [m]", "Held-out clips",
+                  "Held-out succ.", "Held-out E_mpkpe [m]"], gen_rows),
+    ]  # fmt: skip
+    ddim_rows = [
+        [r["steps"], r["latency_ms"]["p50"], r["latency_ms"]["p99"], r["success"], r["e_mpkpe"]]
+        if "latency_ms" in r else [r["steps"], r["not_run"], "", "", ""]
+        for r in res["ddim"]
+    ]  # fmt: skip
+    parts += ["**DDIM steps vs tick latency vs success**",
+              md_table(["DDIM steps", "Tick p50 [ms]", "Tick p99 [ms]", "Succ. ↑",
+                        "E_mpkpe [m] ↓"], ddim_rows)]  # fmt: skip
+    t_head = ["Teacher", "Iterations", "Env steps", "Eval clips", "Succ. ↑", "E_mpjpe [rad] ↓",
+              "E_mpkpe [m] ↓", "Wall [s]"]  # fmt: skip
+
+    def trow(label, r):
+        return [label, r["iterations"], r["env_steps"], r["eval_clips"], r["success"],
+                r["e_mpjpe"], r["e_mpkpe"], r["wall_s"]]  # fmt: skip
+
+    if res["cas"]:
+        cas_rows = [trow("with CAS", res["cas"]["on"]), trow("without CAS", res["cas"]["off"])]
+        parts += ["**Causal adaptive sampling (Table 6)**", md_table(t_head, cas_rows)]
+    else:
+        parts += ["**Causal adaptive sampling (Table 6)**: not run (--no-cas)"]
+    if res["experts"]:
+        e_rows = [trow(f"{n} expert" + ("" if n == "1" else "s"), r)
+                  for n, r in res["experts"].items()]  # fmt: skip
+        parts += ["**Number of experts**", md_table(t_head, e_rows)]
+    else:
+        parts += ["**Number of experts**: not run: compute (pass --experts 1,3,5,7)"]
+    parts += ["**Diffusion head, MLP vs DiT (Table 5)**",
+              md_table(["Head", "Result"], [["MLP (16-block AdaLN)", res["head"]["not_run"]],
+                                            ["DiT", res["head"]["not_run"]]])]  # fmt: skip
+    return "\n\n".join(parts)
