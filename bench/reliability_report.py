@@ -71,7 +71,17 @@ def main() -> None:
         }
         t0 = time.monotonic()
         r = subprocess.run(
-            [sys.executable, "-m", "pytest", "-q", "tests/faults", "-p", "no:cacheprovider"],
+            [
+                sys.executable,
+                "-m",
+                "pytest",
+                "-q",
+                "tests/faults",
+                "-m",
+                "slow or not slow",
+                "-p",
+                "no:cacheprovider",
+            ],
             env=env,
             capture_output=True,
             text=True,
