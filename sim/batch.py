@@ -29,7 +29,14 @@ import numpy as np
 from rgd.robot import MotorMode
 from sim.config import G1SimConfig
 from sim.g1_facts import G1, G1Facts
-from sim.g1_model import ModelOptions, build_g1_model, home_qpos, index_model, load_robot_xml
+from sim.g1_model import (
+    ModelOptions,
+    build_g1_model,
+    index_model,
+    load_robot_xml,
+    lowest_point,
+    set_pose,
+)
 
 _NORMAL, _DAMPING, _HOLD = int(MotorMode.NORMAL), int(MotorMode.DAMPING), int(MotorMode.HOLD)
 _ZERO = np.zeros(G1.num_joints)
@@ -123,29 +130,20 @@ class G1SimBatch:
         in force at reset (as if the controller had been running), instead of the sim's start
         mode (stand gains at home, or damped), so reference-state initialization does not
         start with a 10x-stiff pull towards the home pose."""
-        m, d, ix = self.models[i], self.datas[i], self.idx
-        mujoco.mj_resetData(m, d)
-        qpos = home_qpos(self.facts)
-        d.qpos[:7] = qpos[:7]
-        d.qpos[ix.qpos_adr] = qpos[7:]
-        if root_pos is not None:
-            d.qpos[0:3] = root_pos
-        if root_quat is not None:
-            d.qpos[3:7] = np.asarray(root_quat) / np.linalg.norm(root_quat)
-        if q is not None:
-            d.qpos[ix.qpos_adr] = q
-        if root_lin_vel is not None:
-            d.qvel[0:3] = root_lin_vel
-        if root_ang_vel is not None:
-            d.qvel[3:6] = root_ang_vel
-        if dq is not None:
-            d.qvel[ix.dof_adr] = dq
-        mujoco.mj_forward(m, d)
-        if ground_align:
-            pen = -self.lowest_point(i)
-            if pen > 0:
-                d.qpos[2] += pen
-                mujoco.mj_forward(m, d)
+        d = self.datas[i]
+        set_pose(
+            self.models[i],
+            d,
+            self.idx,
+            self.facts,
+            q,
+            root_pos,
+            root_quat,
+            dq,
+            root_lin_vel,
+            root_ang_vel,
+            ground_align,
+        )
         self.ticks[i] = 0
         self.links[i] = _Link()
         if hold is not None:
@@ -158,20 +156,11 @@ class G1SimBatch:
             f = self.facts
             self._write_pd(i, PDCommand(f.home_q.copy(), f.stand_kp.copy(), f.stand_kd.copy()))
             self.motor_mode[i] = _HOLD
-        mujoco.mj_forward(m, d)
+        mujoco.mj_forward(self.models[i], d)
 
     def lowest_point(self, i: int) -> float:
         """Height of the lowest point of any robot geom of env ``i`` (m), as ``G1Sim``."""
-        m, d = self.models[i], self.datas[i]
-        robot = np.arange(m.ngeom) != self.idx.floor_geom_id
-        z = d.geom_xpos[robot, 2] - m.geom_rbound[robot]
-        cap = m.geom_type[robot] == mujoco.mjtGeom.mjGEOM_CAPSULE
-        if cap.any():
-            ids = np.flatnonzero(robot)[cap]
-            axis_z = d.geom_xmat[ids].reshape(-1, 3, 3)[:, 2, 2]
-            half = m.geom_size[ids, 1]
-            z[cap] = d.geom_xpos[ids, 2] - np.abs(axis_z) * half - m.geom_size[ids, 0]
-        return float(z.min())
+        return lowest_point(self.models[i], self.datas[i], self.idx.floor_geom_id)
 
     # ------------------------------------------------------------------ motor modes
     def _write_pd(self, i: int, c: PDCommand) -> None:

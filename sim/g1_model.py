@@ -222,6 +222,60 @@ def home_qpos(facts: G1Facts = G1) -> np.ndarray:
     return np.concatenate([[0.0, 0.0, facts.root_height_home, 1.0, 0.0, 0.0, 0.0], facts.home_q])
 
 
+def lowest_point(m: mujoco.MjModel, d: mujoco.MjData, floor_geom_id: int) -> float:
+    """Height of the lowest point of any robot geom (m); negative means penetration."""
+    robot = np.arange(m.ngeom) != floor_geom_id
+    z = d.geom_xpos[robot, 2] - m.geom_rbound[robot]
+    # rbound is a bounding sphere; for capsules use the exact lowest point instead
+    cap = m.geom_type[robot] == mujoco.mjtGeom.mjGEOM_CAPSULE
+    if cap.any():
+        ids = np.flatnonzero(robot)[cap]
+        axis_z = d.geom_xmat[ids].reshape(-1, 3, 3)[:, 2, 2]
+        half = m.geom_size[ids, 1]
+        z[cap] = d.geom_xpos[ids, 2] - np.abs(axis_z) * half - m.geom_size[ids, 0]
+    return float(z.min())
+
+
+def set_pose(
+    m: mujoco.MjModel,
+    d: mujoco.MjData,
+    idx: ModelIndex,
+    facts: G1Facts = G1,
+    q: np.ndarray | None = None,
+    root_pos: np.ndarray | None = None,
+    root_quat: np.ndarray | None = None,
+    dq: np.ndarray | None = None,
+    root_lin_vel: np.ndarray | None = None,
+    root_ang_vel: np.ndarray | None = None,
+    ground_align: bool = False,
+) -> None:
+    """Reset ``d`` to home, then to the given root pose, joints and velocities (unset: home,
+    at rest); ``ground_align`` lifts the robot so no geom starts below the floor. The one
+    pose-setting path of ``G1Sim.reset`` and ``BatchG1Sim.reset``."""
+    mujoco.mj_resetData(m, d)
+    qpos = home_qpos(facts)
+    d.qpos[:7] = qpos[:7]
+    d.qpos[idx.qpos_adr] = qpos[7:]
+    if root_pos is not None:
+        d.qpos[0:3] = root_pos
+    if root_quat is not None:
+        d.qpos[3:7] = np.asarray(root_quat) / np.linalg.norm(root_quat)
+    if q is not None:
+        d.qpos[idx.qpos_adr] = q
+    if root_lin_vel is not None:
+        d.qvel[0:3] = root_lin_vel
+    if root_ang_vel is not None:
+        d.qvel[3:6] = root_ang_vel
+    if dq is not None:
+        d.qvel[idx.dof_adr] = dq
+    mujoco.mj_forward(m, d)
+    if ground_align:
+        pen = -lowest_point(m, d, idx.floor_geom_id)
+        if pen > 0:
+            d.qpos[2] += pen
+            mujoco.mj_forward(m, d)
+
+
 def build_g1_model(facts: G1Facts = G1, opts: ModelOptions | None = None) -> mujoco.MjModel:
     return build_g1_spec(facts, opts).compile()
 

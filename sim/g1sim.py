@@ -27,7 +27,14 @@ from rgd.robot import (
 )
 from sim.config import G1SimConfig
 from sim.g1_facts import G1, G1Facts
-from sim.g1_model import ModelOptions, build_g1_model, home_qpos, index_model, load_robot_xml
+from sim.g1_model import (
+    ModelOptions,
+    build_g1_model,
+    index_model,
+    load_robot_xml,
+    lowest_point,
+    set_pose,
+)
 
 
 @dataclass
@@ -97,29 +104,19 @@ class G1Sim:
         root pose, joint positions and velocities. ``ground_align`` lifts the robot so no
         geom starts below the floor.
         """
-        d, m, ix = self.data, self.model, self.idx
-        mujoco.mj_resetData(m, d)
-        qpos = home_qpos(self.facts)
-        d.qpos[:7] = qpos[:7]
-        d.qpos[ix.qpos_adr] = qpos[7:]
-        if root_pos is not None:
-            d.qpos[0:3] = root_pos
-        if root_quat is not None:
-            d.qpos[3:7] = np.asarray(root_quat) / np.linalg.norm(root_quat)
-        if q is not None:
-            d.qpos[ix.qpos_adr] = q
-        if root_lin_vel is not None:
-            d.qvel[0:3] = root_lin_vel
-        if root_ang_vel is not None:
-            d.qvel[3:6] = root_ang_vel
-        if dq is not None:
-            d.qvel[ix.dof_adr] = dq
-        mujoco.mj_forward(m, d)
-        if ground_align:
-            pen = -self.lowest_point()
-            if pen > 0:
-                d.qpos[2] += pen
-                mujoco.mj_forward(m, d)
+        set_pose(
+            self.model,
+            self.data,
+            self.idx,
+            self.facts,
+            q,
+            root_pos,
+            root_quat,
+            dq,
+            root_lin_vel,
+            root_ang_vel,
+            ground_align,
+        )
         self._gantry_anchor = self.data.qpos[0:3].copy()
         self.tick = 0
         self.link = LinkStats()
@@ -135,21 +132,11 @@ class G1Sim:
             self._set_damping()
         else:
             self._set_hold()
-        mujoco.mj_forward(m, d)
+        mujoco.mj_forward(self.model, self.data)
 
     def lowest_point(self) -> float:
         """Height of the lowest point of any robot geom (m); negative means penetration."""
-        m, d = self.model, self.data
-        robot = np.arange(m.ngeom) != self.idx.floor_geom_id
-        z = d.geom_xpos[robot, 2] - m.geom_rbound[robot]
-        # rbound is a bounding sphere; for capsules use the exact lowest point instead
-        cap = m.geom_type[robot] == mujoco.mjtGeom.mjGEOM_CAPSULE
-        if cap.any():
-            ids = np.flatnonzero(robot)[cap]
-            axis_z = d.geom_xmat[ids].reshape(-1, 3, 3)[:, 2, 2]
-            half = m.geom_size[ids, 1]
-            z[cap] = d.geom_xpos[ids, 2] - np.abs(axis_z) * half - m.geom_size[ids, 0]
-        return float(z.min())
+        return lowest_point(self.model, self.data, self.idx.floor_geom_id)
 
     # ------------------------------------------------------------------ motor modes
     def _write_pd(self, q, dq, kp, kd, tau_ff) -> None:
