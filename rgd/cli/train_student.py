@@ -9,46 +9,19 @@ from typing import Annotated
 import typer
 
 from rgd.cli.app import fail
+from rgd.cli.progress import IterationBar, num
 from rgd.cli.train_group import train_app
 from train.student.config import StudentTrainConfig
 
 _H = StudentTrainConfig.help
 
 
-def _num(row: dict, key: str, fmt: str = ".4f") -> str:
-    v = row.get(key)
-    return "n/a" if v is None else format(v, fmt)
-
-
 def _headline(row: dict) -> str:
     return (
-        f"loss {_num(row, 'loss/train')} probe {_num(row, 'loss/probe_action_mse')} "
-        f"beta {_num(row, 'beta', '.2f')} fail {_num(row, 'episode/fail_rate', '.2f')} "
-        f"{_num(row, 'perf/env_steps_per_s', '.0f')} env steps/s"
+        f"loss {num(row, 'loss/train', '.4f')} probe {num(row, 'loss/probe_action_mse', '.4f')} "
+        f"beta {num(row, 'beta', '.2f')} fail {num(row, 'episode/fail_rate', '.2f')} "
+        f"{num(row, 'perf/env_steps_per_s', '.0f')} env steps/s"
     )
-
-
-class _Bar:
-    def __init__(self) -> None:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
-        self.bar = Progress(
-            "[bold]student", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-            "{task.description}",
-        )  # fmt: skip
-        self.task = None
-
-    def __call__(self, it: int, total: int, row: dict) -> None:
-        if self.task is None:
-            self.task = self.bar.add_task("", total=total)
-        self.bar.update(self.task, completed=it, total=total, description=_headline(row))
-
-    def __enter__(self) -> _Bar:
-        self.bar.start()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.bar.stop()
 
 
 def _config(preset: str, out: Path | None, resume: bool, fields: dict) -> StudentTrainConfig:
@@ -116,7 +89,7 @@ def student_cmd(
         if quiet:
             res = run_train_student(cfg, resume=resume)
         else:
-            with _Bar() as bar:
+            with IterationBar("student", _headline) as bar:
                 res = run_train_student(cfg, resume=resume, progress=bar)
     except (FileNotFoundError, MotionFileError, ModelFileError, LatentError, ExportError) as e:
         fail(str(e))
@@ -125,6 +98,6 @@ def student_cmd(
     first, last = res["first"], res["last"]
     typer.echo(
         f"rgd train student: {res['status']} at iteration {res['iteration']}: {_headline(last)}"
-        f" (probe action MSE {_num(first, 'loss/probe_action_mse_initial')} untrained); "
+        f" (probe action MSE {num(first, 'loss/probe_action_mse_initial', '.4f')} untrained); "
         f"run: {res['run_dir']}; artifact: {res['artifact']}"
     )

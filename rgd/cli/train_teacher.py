@@ -14,50 +14,19 @@ from typing import Annotated
 import typer
 
 from rgd.cli.app import fail
+from rgd.cli.progress import IterationBar, num
 from rgd.cli.train_group import train_app
 from train.teacher.config import TeacherTrainConfig
 
 _H = TeacherTrainConfig.help
 
 
-def _num(row: dict, key: str, fmt: str = ".2f") -> str:
-    v = row.get(key)
-    return "n/a" if v is None else format(v, fmt)
-
-
 def _headline(row: dict) -> str:
     return (
-        f"{row.get('stage', '')} return {_num(row, 'episode/return')} "
-        f"fail {_num(row, 'episode/fail_rate')} thr {_num(row, 'curriculum/threshold_m')} m "
-        f"{_num(row, 'perf/env_steps_per_s', '.0f')} env steps/s"
+        f"{row.get('stage', '')} return {num(row, 'episode/return')} "
+        f"fail {num(row, 'episode/fail_rate')} thr {num(row, 'curriculum/threshold_m')} m "
+        f"{num(row, 'perf/env_steps_per_s', '.0f')} env steps/s"
     )
-
-
-class _Bar:
-    """A rich progress bar over iterations with the headline numbers."""
-
-    def __init__(self) -> None:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeRemainingColumn
-
-        self.bar = Progress(
-            "[bold]teacher", BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
-            "{task.description}",
-        )  # fmt: skip
-        self.task = None
-        self.last: dict = {}
-
-    def __call__(self, it: int, total: int, row: dict) -> None:
-        if self.task is None:
-            self.task = self.bar.add_task("", total=total)
-        self.last.update({k: v for k, v in row.items() if v is not None})
-        self.bar.update(self.task, completed=it, total=total, description=_headline(self.last))
-
-    def __enter__(self) -> _Bar:
-        self.bar.start()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.bar.stop()
 
 
 def _config(data: Path, preset: str, out: Path | None, resume: bool, overrides: dict):
@@ -108,7 +77,7 @@ def teacher_cmd(
         if quiet or not main_rank:
             res = run_train_teacher(cfg, resume=resume)
         else:
-            with _Bar() as bar:
+            with IterationBar("teacher", _headline, merge=True) as bar:
                 res = run_train_teacher(cfg, resume=resume, progress=bar)
     except (FileNotFoundError, MotionFileError) as e:
         fail(str(e))
