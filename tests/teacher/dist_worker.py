@@ -12,7 +12,7 @@ import torch
 import torch.distributed as dist
 
 from tests.teacher.conftest import quick_config
-from train.teacher.dist import init_dist
+from train.teacher.dist import close_dist, init_dist
 from train.teacher.runner import TeacherTrainer
 
 
@@ -39,7 +39,7 @@ def main(data: str, out: str) -> None:
         }
         Path(out, "dist.json").write_text(json.dumps(verdict))
     tr.close()
-    dist.destroy_process_group()
+    close_dist(d)
 
 
 if __name__ == "__main__":

@@ -85,5 +85,8 @@ def init_dist() -> Dist:
 
 
 def close_dist(d: Dist) -> None:
+    """Leave the process group together: a rank that tears gloo down while its peer is still
+    finishing a collective can abort (seen once in CI as ``terminate called`` on rank 1)."""
     if d.active and dist.is_initialized():
+        dist.barrier()
         dist.destroy_process_group()
