@@ -51,6 +51,26 @@ def _soak_table(soak: dict) -> list[str]:
     ]
     for m in soak["jitter_per_minute"]:
         out.append(f"| {m['minute']} | {m['p50_ms']} | {m['p99_ms']} | {m['max_ms']} |")
+    return out + _stall_lines(soak)
+
+
+def _stall_lines(soak: dict) -> list[str]:
+    """Each fault with whether the independent probe saw the machine stall, and the worst
+    stalls of the daemon loop, its receive thread and the sim with their attribution."""
+    out = ["", f"Machine (independent probe): {soak.get('machine')}.", ""]
+    hits = soak.get("faults_with_machine_stall") or [None] * len(soak["faults"])
+    for t, f, h in zip(soak.get("fault_times_s", []), soak["faults"], hits, strict=False):
+        out.append(f"- fault at {t} s: {f} (machine stall at the same time: {h})")
+    out += ["", "| thread | stalls | worst gap (ms) | on CPU (ms) | in run queue (ms) |",
+            "|---|---|---|---|---|"]  # fmt: skip
+    st = soak.get("stalls") or {}
+    for name, rec in (("daemon loop", (st.get("daemon") or {}).get("loop")),
+                      ("daemon LCM receive", (st.get("daemon") or {}).get("lcm_rx")),
+                      ("sim 500 Hz loop", st.get("sim"))):  # fmt: skip
+        if rec and rec["worst"]:
+            w = rec["worst"][0]
+            out.append(f"| {name} | {rec['count']} | {w['gap_ms']} | {w['cpu_ms']} | "
+                       f"{w['runq_ms']} |")  # fmt: skip
     return out
 
 

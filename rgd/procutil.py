@@ -1,9 +1,11 @@
-"""Child-process hygiene: children of the daemon must not outlive it."""
+"""Process hygiene: children of the daemon must not outlive it, real-time priority where
+permitted, and no inherited priority for children that must not have it."""
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
+import os
 import signal
 import sys
 
@@ -17,3 +19,21 @@ def die_with_parent(sig: int = signal.SIGTERM) -> None:
         return
     with contextlib.suppress(OSError, AttributeError):
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+
+
+def set_fifo(priority: int) -> str:
+    """SCHED_FIFO at ``priority`` for the calling thread (threads it starts inherit it);
+    returns what happened, for the start-up log."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        return f"SCHED_FIFO {priority}"
+    except (OSError, AttributeError) as e:
+        return f"SCHED_FIFO not permitted ({e})"
+
+
+def set_normal_scheduling() -> None:
+    """Back to SCHED_OTHER: a child of a real-time loop (the generator worker) must not
+    inherit its priority, or its seconds-long inference would starve the loop."""
+    with contextlib.suppress(OSError, AttributeError):
+        if os.sched_getscheduler(0) != os.SCHED_OTHER:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))

@@ -112,3 +112,10 @@ class SimRunConfig(RgdConfig):
     )
     viewer: bool = Field(False, description="Open MuJoCo's passive viewer (needs a display).")
     status_line: bool = Field(True, description="Print a one-line live status.")
+    rt_priority: int | None = Field(
+        None,
+        ge=1,
+        le=99,
+        description="SCHED_FIFO priority for the 500 Hz loop where permitted (the real low "
+        "level runs on its own real-time core).",
+    )

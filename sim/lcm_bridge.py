@@ -23,7 +23,10 @@ import numpy as np
 
 from rgd import protocol
 from rgd.lcm_codec import decode, encode
+from rgd.loop_gc import LoopGc
+from rgd.procutil import set_fifo
 from rgd.robot import LowCmd, MotorMode
+from rgd.stalls import StallRecorder
 from rgd.timing import Pacer
 from sim.config import SimRunConfig
 from sim.g1sim import G1Sim
@@ -73,6 +76,8 @@ class SimBridge:
         self._state_pub_seq = np.full(4096, -1, dtype=np.int64)
         self._last_applied_seq: int | None = None
         self._applied_wall_us = 0
+        # stalls of 10+ ticks: on the CPU, in the run queue or blocked (see rgd.stalls)
+        self.stalls = StallRecorder(cfg.sim.tick_dt, factor=10.0)
         self._truth_every = (
             max(1, round(cfg.sim.lowlevel_hz / cfg.truth_hz)) if cfg.truth_hz > 0 else 0
         )
@@ -149,19 +154,25 @@ class SimBridge:
         viewer = self._open_viewer() if cfg.viewer else None
         status = StatusLine(enabled=cfg.status_line)
         wall0 = time.monotonic()
-        with _stop_on_signals(self):
+        with _stop_on_signals(self), LoopGc(every=250) as loop_gc:
             try:
                 while not self.stop and (n_ticks is None or self.sim.tick < n_ticks):
                     if pacer:
                         pacer.wait(self._handle)
                     else:
                         self._handle(0.0)
+                    if pacer:
+                        self.stalls.mark(time.monotonic())
                     self.tick(now_us())
                     if viewer is not None and self.sim.tick % 16 == 0:
                         if not viewer.is_running():
                             break
                         viewer.sync()
                     status.maybe_print(self)
+                    if pacer:
+                        loop_gc.idle(
+                            pacer.k, pacer.deadline + 0.5 * pacer.period > time.monotonic()
+                        )
             finally:
                 if viewer is not None:
                     viewer.close()
@@ -206,6 +217,7 @@ class SimBridge:
             out["period_error_p50_ms"] = round(pacer.stats.percentile_ms(50), 4)
             out["period_error_p99_ms"] = round(pacer.stats.percentile_ms(99), 4)
             out["late_ticks"] = pacer.stats.missed
+            out["stalls"] = self.stalls.summary()
         return out
 
 
@@ -260,7 +272,8 @@ def _stop_on_signals(target):
 
 def run_sim(cfg: SimRunConfig) -> dict:
     """Serve the simulated G1 over LCM; returns the summary printed by ``rgd sim --json``."""
-    return SimBridge(cfg).run()
+    note = set_fifo(cfg.rt_priority) if cfg.rt_priority is not None else "SCHED_OTHER"
+    return {**SimBridge(cfg).run(), "scheduling": note}
 
 
 def format_summary(summary: dict) -> str:

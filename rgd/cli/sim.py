@@ -34,6 +34,7 @@ def sim_cmd(
         bool, typer.Option("--json", help="Print a JSON summary on stdout at exit.")
     ] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="No live status line.")] = False,
+    rt_priority: Annotated[int | None, typer.Option(help=_R("rt_priority"))] = None,
 ) -> None:
     """Run the simulated G1 low-level controller (500 Hz MuJoCo, LCM, 18-30 ms latency)."""
     from pydantic import ValidationError
@@ -55,6 +56,7 @@ def sim_cmd(
             truth_hz=truth_hz,
             viewer=viewer,
             status_line=not quiet,
+            rt_priority=rt_priority,
         )
     except (ValidationError, ValueError) as e:
         fail(f"invalid sim options: {e}")

@@ -128,6 +128,9 @@ def soak_cmd(
     gantry: Annotated[bool, typer.Option("--gantry", help="Hang the robot on the gantry.")] = False,
     log_dir: Annotated[str | None, typer.Option(help="Keep the session here.")] = None,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
+    rt_priority: Annotated[
+        int | None, typer.Option(help="SCHED_FIFO priority for the daemon loop and the sim.")
+    ] = None,
 ) -> None:
     """Run sim + daemon with prompts for a while; report memory, misses, jitter, faults."""
     from rgd.daemon.soak import SoakConfig, run_soak
@@ -139,6 +142,7 @@ def soak_cmd(
         gantry=gantry,
         log_dir=log_dir,
         lcm_url=lcm_url,
+        rt_priority=rt_priority,
     )
     try:
         res = run_soak(cfg, echo=lambda m: typer.echo(m, err=True))

@@ -41,9 +41,10 @@ def _worker_main(
     pipeline: str = "latent",
     retarget: str = "fast",
 ) -> None:
-    from rgd.procutil import die_with_parent
+    from rgd.procutil import die_with_parent, set_normal_scheduling
 
     die_with_parent()
+    set_normal_scheduling()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
     with contextlib.suppress(OSError):

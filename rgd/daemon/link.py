@@ -21,6 +21,7 @@ import lcm_types as T
 from rgd import protocol
 from rgd.lcm_codec import decode, encode, try_decode
 from rgd.robot import LowCmd, LowState
+from rgd.stalls import StallRecorder
 
 
 def new_source_id() -> int:
@@ -57,6 +58,8 @@ class LcmLink:
         self.foreign_cmd_time = float("nan")
         self.foreign_source = 0
         self.undecodable: dict[str, int] = collections.Counter()
+        # gaps of 10+ lowstate periods (2 ms) seen by the receive thread (see rgd.stalls)
+        self.rx_stalls = StallRecorder(0.002, factor=10.0)
         for ch, fn in (
             (protocol.LOWSTATE, self._on_state),
             (protocol.LOWCMD, self._on_cmd),
@@ -86,6 +89,7 @@ class LcmLink:
 
     def _on_state(self, channel: str, data: bytes) -> None:
         now = self.clock()
+        self.rx_stalls.mark(now)
         self._record(channel, data)
         msg = try_decode(T.lowstate_t, data)
         if msg is None:

@@ -9,7 +9,6 @@ SCHED_FIFO, and on every exit path sends a burst of damping commands before it l
 from __future__ import annotations
 
 import contextlib
-import gc
 import json
 import os
 import signal
@@ -32,7 +31,9 @@ from rgd.daemon.generator_worker import GeneratorWorker, GenRequest
 from rgd.daemon.link import LcmLink, new_source_id
 from rgd.daemon.prompts import PromptGate, PromptRejected
 from rgd.daemon.ticklog import TickLog
-from rgd.procutil import die_with_parent
+from rgd.loop_gc import LoopGc
+from rgd.procutil import die_with_parent, set_fifo
+from rgd.stalls import StallRecorder
 from rgd.timing import Pacer
 
 EVENT_KINDS = {
@@ -65,11 +66,7 @@ def realtime_hygiene(cfg: ServeConfig) -> list[str]:
         except (OSError, AttributeError) as e:
             notes.append(f"cpu pinning not permitted ({e})")
     if cfg.rt_priority is not None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(cfg.rt_priority))
-            notes.append(f"SCHED_FIFO {cfg.rt_priority}")
-        except (OSError, AttributeError) as e:
-            notes.append(f"SCHED_FIFO not permitted ({e})")
+        notes.append(set_fifo(cfg.rt_priority))
     return notes
 
 
@@ -149,6 +146,8 @@ class Daemon:
         stamp = time.strftime("%Y%m%d-%H%M%S")
         self.writer = EventLogWriter(self.log_dir / f"rgd-{stamp}.lcmlog" if self.log_dir else None)
         self.ticks = TickLog()
+        self.stalls = StallRecorder(cfg.period, factor=2.5)
+        self.gc = LoopGc(every=50)
         self.gate = PromptGate(
             cfg.prompt_max_chars,
             cfg.prompt_rate_hz,
@@ -310,14 +309,13 @@ class Daemon:
         pacer = None
         try:
             self.start()
-            gc.collect()
-            gc.freeze()
-            gc.disable()
+            self.gc.__enter__()
             pacer = Pacer(cfg.period)
             t_start = time.monotonic()
             while not self.stop_requested:
                 late = pacer.wait()
                 now = time.monotonic()
+                self.stalls.mark(now)
                 t0 = time.perf_counter()
                 self._service(now)
                 self.ctrl.tick(now)
@@ -333,7 +331,7 @@ class Daemon:
                     break
                 self._idle_gc(pacer)
         finally:
-            gc.enable()
+            self.gc.__exit__()
             self.shutdown(pacer)
         return self.summary(pacer)
 
@@ -349,8 +347,7 @@ class Daemon:
     def _idle_gc(self, pacer: Pacer) -> None:
         """Young-generation collection only when the rest of the period is free."""
         free = pacer.deadline + self.cfg.period - time.monotonic() > 0.5 * self.cfg.period
-        if self.ctrl.mode != Mode.EXECUTE and pacer.k % 50 == 0 and free:
-            gc.collect(0)
+        self.gc.idle(pacer.k, free and self.ctrl.mode != Mode.EXECUTE)
 
     def _service(self, now: float) -> None:
         link = self.link
@@ -494,7 +491,10 @@ class Daemon:
             "events_logged": self.writer.written,
             "prompts_accepted": self.gate.accepted,
             "prompts_rejected": self.gate.rejected,
+            "stalls": {"loop": self.stalls.summary()},
         }
+        if self.link is not None:
+            out["stalls"]["lcm_rx"] = self.link.rx_stalls.summary()
         return out
 
 

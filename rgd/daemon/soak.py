@@ -3,6 +3,11 @@ growth, deadline misses, jitter percentiles over time, faults and prompt outcome
 
 from __future__ import annotations
 
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -13,6 +18,8 @@ from rgd.config import RgdConfig
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess
 from rgd.daemon.ticklog import load_ticks
+from rgd.machine_probe import overlapping
+from rgd.procutil import die_with_parent
 from rgd.protocol import DEFAULT_LCM_URL
 
 PROMPTS = (
@@ -34,6 +41,9 @@ class SoakConfig(RgdConfig):
     gantry: bool = Field(False, description="Hang the robot on the sim's gantry.")
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (UDP multicast).")
     log_dir: str | None = Field(None, description="Keep the session here.")
+    rt_priority: int | None = Field(
+        None, ge=1, le=99, description="SCHED_FIFO priority for the daemon loop and the sim."
+    )
 
 
 def rss_mb(pid: int) -> float:
@@ -62,12 +72,54 @@ def descendants(pid: int) -> list[int]:
 
 
 def run_soak(cfg: SoakConfig, echo=print) -> dict:
-    sim_args = ("--gantry",) if cfg.gantry else ()
+    sim_args: tuple[str, ...] = ("--gantry",) if cfg.gantry else ()
+    extra: tuple[str, ...] = ()
+    if cfg.rt_priority is not None:
+        sim_args += (f"--rt-priority={cfg.rt_priority}",)
+        extra = ("--rt-priority", str(cfg.rt_priority))
+    probe_out = Path(tempfile.mkdtemp(prefix="rgd-probe-")) / "probe.json"
+    probe = subprocess.Popen(
+        [sys.executable, "-m", "rgd.machine_probe", str(probe_out), "--rt-priority", "50"],
+        preexec_fn=die_with_parent,
+    )
+    try:
+        rep = _soak(cfg, sim_args, extra, echo)
+    finally:
+        probe.terminate()
+        probe.wait(timeout=10)
+    witness = json.loads(probe_out.read_text()) if probe_out.exists() else None
+    shutil.rmtree(probe_out.parent, ignore_errors=True)
+    return {**rep, **_attribute(rep.pop("_fault_mono"), witness)}
+
+
+def _attribute(fault_mono: list[float], witness: dict | None) -> dict:
+    """Which faults came with a stall of the independent probe (the machine's, not ours)."""
+    if witness is None:
+        return {"machine": None, "faults_with_machine_stall": None}
+    gaps = witness["gaps"]
+    hit = [bool(overlapping(gaps, t, before_s=1.0, after_s=0.2)) for t in fault_mono]
+    worst = sorted(gaps, key=lambda g: -g[1])[:10]
+    return {
+        "machine": {
+            "probe_scheduling": witness["scheduling"],
+            "stalls_over_ms": witness["threshold_ms"],
+            "stalls": len(gaps),
+            "worst_ms": [round(g[1] * 1e3, 1) for g in worst],
+        },
+        "faults_with_machine_stall": hit,
+    }
+
+
+def _soak(cfg: SoakConfig, sim_args: tuple[str, ...], extra: tuple[str, ...], echo) -> dict:
     samples: list[tuple[float, float, float]] = []  # (t, daemon+worker MiB, total MiB)
     sent: list[str] = []
     faults: list[str] = []
+    fault_at: list[float] = []
+    fault_mono: list[float] = []
     resets = 0
-    with DaemonProcess(cfg.artifacts, cfg.lcm_url, cfg.log_dir, sim_args=sim_args) as d:
+    with DaemonProcess(
+        cfg.artifacts, cfg.lcm_url, cfg.log_dir, sim_args=sim_args, extra=extra
+    ) as d:
         d.wait_state("IDLE", timeout=120.0)
         c = d.client
         t0 = time.monotonic()
@@ -89,6 +141,8 @@ def run_soak(cfg: SoakConfig, echo=print) -> dict:
                 last_fault = c.statuses[-1].fault_reason
                 if last_fault:
                     faults.append(last_fault)
+                    fault_at.append(round(now - t0, 1))
+                    fault_mono.append(now)
                     echo(f"fault at {now - t0:.0f} s: {last_fault}; resetting")
                     c.control(2, lambda s: s.state != 4)
                     resets += 1
@@ -105,7 +159,9 @@ def run_soak(cfg: SoakConfig, echo=print) -> dict:
         serve = d.summary()
         outcomes = [_outcome(c.prompt_events(pid)) for pid in sent]
         log_dir = str(d.log_dir)
-    return _report(cfg, samples, ticks, serve, status, faults, resets, outcomes, log_dir)
+        stalls = {"daemon": serve.get("stalls"), "sim": d.sim_summary().get("stalls")}
+    rep = _report(cfg, samples, ticks, serve, status, faults, resets, outcomes, log_dir)
+    return {**rep, "fault_times_s": fault_at, "stalls": stalls, "_fault_mono": fault_mono}
 
 
 def _outcome(events) -> str:

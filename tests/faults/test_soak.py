@@ -12,9 +12,7 @@ import pytest
 from rgd.daemon.soak import SoakConfig, run_soak
 from tests.faults.rig import record
 
-# slow: out of the default run while the daemon's occasional 100-300 ms receive stalls are
-# unexplained (docs/reliability.md, "Status"); bench/reliability_report.py still runs it.
-pytestmark = [pytest.mark.lcm, pytest.mark.faults, pytest.mark.slow]
+pytestmark = [pytest.mark.lcm, pytest.mark.faults]
 
 
 def test_soak(lcm_netns, random_artifacts):
@@ -23,15 +21,20 @@ def test_soak(lcm_netns, random_artifacts):
         SoakConfig(minutes=minutes, artifacts=random_artifacts, gantry=True, lcm_url=lcm_netns),
         echo=lambda m: None,
     )
+    with_stall = r["faults_with_machine_stall"] or [False] * len(r["faults"])
+    ours = [f for f, hit in zip(r["faults"], with_stall, strict=True) if not hit]
     record(
         f"soak {minutes:g} min",
-        f"{r['prompts_ok']} prompts finished, faults {r['faults']}, "
+        f"{r['prompts_ok']} prompts finished, faults {r['faults']} "
+        f"({len(r['faults']) - len(ours)} with a machine stall), "
         f"RSS growth {r['rss_growth_pct']:.1f}%, {r['missed_deadlines']} missed deadlines, "
         f"jitter p99 {r['jitter_p99_ms']} ms",
     )
     if out := os.environ.get("RGD_SOAK_JSON"):
         Path(out).write_text(json.dumps(r, indent=1))
-    assert r["faults"] == [], r["faults"]
+    # a fault that the independent probe saw the machine cause too is the safety layer doing
+    # its job on a host that missed real time; any other fault is ours
+    assert ours == [], (ours, r["stalls"], r["machine"])
     assert r["final_state"] == "IDLE"
     assert r["prompts_sent"] >= minutes * 60 / 4 - 1
     assert set(r["prompt_outcomes"]) <= {"finished", "preempted"}, r["prompt_outcomes"]

@@ -1,0 +1,58 @@
+"""An independent witness for real-time runs: a separate, idle process that only sleeps 1 ms
+at a time and records every wake-up that came much later than asked.
+
+It shares no code path, lock or socket with the daemon or the sim, so when it stalls at the
+same moment they do, the machine (the hypervisor, another process, the kernel) took the CPU
+from everyone; when they stall and it does not, the cause is in rgd. ``rgd soak`` runs one
+and marks each fault as coinciding with a machine stall or not.
+
+    python -m rgd.machine_probe OUT.json [--seconds S] [--threshold-ms 20] [--rt-priority P]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import time
+from pathlib import Path
+
+from rgd.procutil import set_fifo
+
+
+def probe(seconds: float, threshold_s: float, stop=lambda: False) -> list[tuple[float, float]]:
+    """[(monotonic start of the gap, gap length s)] for gaps longer than ``threshold_s``."""
+    gaps: list[tuple[float, float]] = []
+    prev = t0 = time.monotonic()
+    while prev - t0 < seconds and not stop():
+        time.sleep(0.001)
+        now = time.monotonic()
+        if now - prev > threshold_s:
+            gaps.append((prev, now - prev))
+        prev = now
+    return gaps
+
+
+def overlapping(gaps: list[list[float]], t: float, before_s: float, after_s: float) -> list:
+    """Gaps [start, length] that overlap the window [t - before_s, t + after_s]."""
+    return [g for g in gaps if g[0] <= t + after_s and g[0] + g[1] >= t - before_s]
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("out")
+    ap.add_argument("--seconds", type=float, default=24 * 3600.0)
+    ap.add_argument("--threshold-ms", type=float, default=20.0)
+    ap.add_argument("--rt-priority", type=int, default=None)
+    a = ap.parse_args(argv)
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
+    sched = set_fifo(a.rt_priority) if a.rt_priority else "SCHED_OTHER"
+    gaps = probe(a.seconds, a.threshold_ms / 1e3, stop=lambda: bool(stopping))
+    rows = [[round(s, 4), round(g, 4)] for s, g in gaps]
+    out = {"threshold_ms": a.threshold_ms, "scheduling": sched, "gaps": rows}
+    Path(a.out).write_text(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,40 @@
+"""The independent stall witness: a process frozen for a while reports that gap."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+from rgd.machine_probe import overlapping, probe
+from tests.conftest import REPO
+
+
+def test_overlapping_window():
+    gaps = [[10.0, 0.05], [20.0, 0.1]]
+    assert overlapping(gaps, 10.5, before_s=1.0, after_s=0.2) == [[10.0, 0.05]]
+    assert overlapping(gaps, 19.9, before_s=1.0, after_s=0.2) == [[20.0, 0.1]]
+    assert overlapping(gaps, 15.0, before_s=1.0, after_s=0.2) == []
+
+
+def test_quiet_run_returns_quickly():
+    t0 = time.monotonic()
+    gaps = probe(0.2, threshold_s=0.5)
+    assert time.monotonic() - t0 < 2.0 and gaps == []
+
+
+def test_frozen_probe_records_the_gap(tmp_path):
+    out = tmp_path / "p.json"
+    p = subprocess.Popen([sys.executable, "-m", "rgd.machine_probe", str(out)], cwd=REPO)
+    time.sleep(1.0)  # imported and probing
+    p.send_signal(signal.SIGSTOP)
+    time.sleep(0.3)
+    p.send_signal(signal.SIGCONT)
+    time.sleep(0.2)
+    p.terminate()
+    assert p.wait(timeout=10) == 0
+    w = json.loads(out.read_text())
+    assert w["threshold_ms"] == 20.0
+    assert any(g >= 0.25 for _, g in w["gaps"]), w["gaps"]
