@@ -256,3 +256,14 @@ def check_files(m: Manifest, art_dir: Path) -> None:
             raise ArtifactError(
                 f"{name}: sha256 mismatch (manifest {digest[:12]}, file {got[:12]})"
             )
+
+
+def untrained_parts(manifest: Manifest) -> list[str]:
+    """Which networks of an artifact are untrained placeholders (``rgd export --random``, a
+    student exported without a generator, a language export without a student), from what
+    the exporter recorded in ``training_config``."""
+    tc = manifest.training_config
+    if tc.get("random"):
+        return ["student", "generator", "autoencoder"]
+    return [k for k in ("student", "generator")
+            if isinstance(tc.get(k), str) and "placeholder" in tc[k]]  # fmt: skip

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 import lcm_types as T
+from policies.manifest import untrained_parts
 from rgd import protocol
 from rgd.daemon import console
 from rgd.daemon.config import ServeConfig
@@ -243,6 +244,12 @@ class Daemon:
             + f", {cfg.rate_hz:g} Hz, source {self.source_id:x}, "
             f"lcm {cfg.lcm_url}, log {self.writer.path or 'off'}"
         )
+        if untrained := untrained_parts(self.art.manifest):
+            log(
+                f"WARNING: artifact {self.art.manifest.name!r} has untrained "
+                f"{', '.join(untrained)} (placeholder weights): prompts will not produce the "
+                "motion they ask for"
+            )
 
     def _start_sim(self) -> None:
         out = subprocess.DEVNULL

@@ -48,6 +48,7 @@ def test_serve_reaches_idle_prompt_runs_and_sigterm_damps(lcm_netns, random_arti
         d.wait_state("IDLE", timeout=5)
         rc = d.stop(signal.SIGTERM)
         assert rc == 0, d.stderr[-3000:]
+        assert "untrained student, generator, autoencoder" in d.stderr  # said, never silent
         s = read_log(d.log_file())
     cmds = s.of(protocol.LOWCMD)
     assert len(cmds) > 100
