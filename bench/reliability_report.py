@@ -57,7 +57,14 @@ def _soak_table(soak: dict) -> list[str]:
 def _stall_lines(soak: dict) -> list[str]:
     """Each fault with whether the independent probe saw the machine stall, and the worst
     stalls of the daemon loop, its receive thread and the sim with their attribution."""
-    out = ["", f"Machine (independent probe): {soak.get('machine')}.", ""]
+    late, late_m = soak.get("late_wakeups"), soak.get("late_wakeups_with_machine_stall")
+    out = [
+        "",
+        f"Machine (independent probe): {soak.get('machine')}.",
+        "",
+        f"Loop wake-ups more than 10 ms late: {late}, of which {late_m} during a machine stall.",
+        "",
+    ]
     hits = soak.get("faults_with_machine_stall") or [None] * len(soak["faults"])
     for t, f, h in zip(soak.get("fault_times_s", []), soak["faults"], hits, strict=False):
         out.append(f"- fault at {t} s: {f} (machine stall at the same time: {h})")

@@ -89,15 +89,20 @@ def run_soak(cfg: SoakConfig, echo=print) -> dict:
         probe.wait(timeout=10)
     witness = json.loads(probe_out.read_text()) if probe_out.exists() else None
     shutil.rmtree(probe_out.parent, ignore_errors=True)
-    return {**rep, **_attribute(rep.pop("_fault_mono"), witness)}
+    return {**rep, **_attribute(rep.pop("_fault_mono"), rep.pop("_late_ticks"), witness)}
 
 
-def _attribute(fault_mono: list[float], witness: dict | None) -> dict:
-    """Which faults came with a stall of the independent probe (the machine's, not ours)."""
+def _attribute(fault_mono: list[float], late_ticks: list, witness: dict | None) -> dict:
+    """Which faults and late wake-ups of the loop came with a stall of the independent probe
+    (the machine's, not ours)."""
     if witness is None:
-        return {"machine": None, "faults_with_machine_stall": None}
+        return {"machine": None, "faults_with_machine_stall": None,
+                "late_wakeups_with_machine_stall": None}  # fmt: skip
     gaps = witness["gaps"]
     hit = [bool(overlapping(gaps, t, before_s=1.0, after_s=0.2)) for t in fault_mono]
+    late_hit = sum(
+        bool(overlapping(gaps, t - lt, before_s=0.05, after_s=lt)) for t, lt in late_ticks
+    )
     worst = sorted(gaps, key=lambda g: -g[1])[:10]
     return {
         "machine": {
@@ -107,6 +112,8 @@ def _attribute(fault_mono: list[float], witness: dict | None) -> dict:
             "worst_ms": [round(g[1] * 1e3, 1) for g in worst],
         },
         "faults_with_machine_stall": hit,
+        "late_wakeups": len(late_ticks),
+        "late_wakeups_with_machine_stall": late_hit,
     }
 
 
@@ -161,7 +168,10 @@ def _soak(cfg: SoakConfig, sim_args: tuple[str, ...], extra: tuple[str, ...], ec
         log_dir = str(d.log_dir)
         stalls = {"daemon": serve.get("stalls"), "sim": d.sim_summary().get("stalls")}
     rep = _report(cfg, samples, ticks, serve, status, faults, resets, outcomes, log_dir)
-    return {**rep, "fault_times_s": fault_at, "stalls": stalls, "_fault_mono": fault_mono}
+    late = ticks["late"] > 0.01  # later than half a 50 Hz period: a missed deadline
+    late_ticks = list(zip(ticks["t"][late].tolist(), ticks["late"][late].tolist(), strict=True))
+    return {**rep, "fault_times_s": fault_at, "stalls": stalls, "_fault_mono": fault_mono,
+            "_late_ticks": late_ticks}  # fmt: skip
 
 
 def _outcome(events) -> str:

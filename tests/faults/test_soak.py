@@ -28,7 +28,8 @@ def test_soak(lcm_netns, random_artifacts):
         f"{r['prompts_ok']} prompts finished, faults {r['faults']} "
         f"({len(r['faults']) - len(ours)} with a machine stall), "
         f"RSS growth {r['rss_growth_pct']:.1f}%, {r['missed_deadlines']} missed deadlines, "
-        f"jitter p99 {r['jitter_p99_ms']} ms",
+        f"jitter p99 {r['jitter_p99_ms']} ms, {r['late_wakeups']} late wake-ups "
+        f"({r['late_wakeups_with_machine_stall']} with a machine stall)",
     )
     if out := os.environ.get("RGD_SOAK_JSON"):
         Path(out).write_text(json.dumps(r, indent=1))
