@@ -7,12 +7,17 @@ from everyone; when they stall and it does not, the cause is in rgd. ``rgd soak`
 and marks each fault as coinciding with a machine stall or not.
 
     python -m rgd.machine_probe OUT.json [--seconds S] [--threshold-ms 20] [--rt-priority P]
+        [--cpu K]
+
+A host can take one virtual CPU and leave the other running, so ``rgd soak`` pins one probe
+to each CPU.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import time
 from pathlib import Path
@@ -44,7 +49,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seconds", type=float, default=24 * 3600.0)
     ap.add_argument("--threshold-ms", type=float, default=20.0)
     ap.add_argument("--rt-priority", type=int, default=None)
+    ap.add_argument("--cpu", type=int, default=None, help="Pin the probe to this CPU.")
     a = ap.parse_args(argv)
+    if a.cpu is not None:
+        os.sched_setaffinity(0, {a.cpu})
     stopping = []
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
     sched = set_fifo(a.rt_priority) if a.rt_priority else "SCHED_OTHER"

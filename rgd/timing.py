@@ -99,14 +99,18 @@ class Pacer:
             skipped = int((now - self.deadline) // self.period) + 1
             self.stats.missed += skipped
             self.k += skipped
+        served = False
         while True:
             remaining = self.deadline - self.clock.now()
             if remaining <= 0:
+                if io is not None and not served:
+                    io(0.0)  # running behind (catching up): still take what has arrived
                 break
             if io is None:
                 self.clock.sleep(remaining)
             else:
                 io(remaining)
+                served = True
         late = self.clock.now() - self.deadline
         if late > self.miss_tolerance:
             self.stats.missed += 1

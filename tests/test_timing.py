@@ -40,6 +40,20 @@ def test_catch_up_runs_late_ticks_back_to_back():
     assert clock.now() == pytest.approx(0.012)  # caught up with the grid
 
 
+def test_late_ticks_still_service_io():
+    """An emulator catching up after a freeze must still read what arrived meanwhile (else a
+    frozen sim times its own motors out on commands that sat unread in the socket)."""
+    clock = FakeClock(0.0)
+    p = Pacer(0.002, clock=clock, catch_up=True)
+    calls = []
+    p.wait(io=lambda t: (calls.append(t), clock.sleep(t)))
+    clock.advance(0.05)  # frozen for 25 ticks
+    calls.clear()
+    for _ in range(3):
+        p.wait(io=calls.append)
+    assert calls == [0.0, 0.0, 0.0]  # one non-blocking poll per late tick
+
+
 def test_io_callback_used_while_waiting():
     clock = FakeClock(0.0)
     calls = []

@@ -4,6 +4,7 @@ growth, deadline misses, jitter percentiles over time, faults and prompt outcome
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -77,19 +78,43 @@ def run_soak(cfg: SoakConfig, echo=print) -> dict:
     if cfg.rt_priority is not None:
         sim_args += (f"--rt-priority={cfg.rt_priority}",)
         extra = ("--rt-priority", str(cfg.rt_priority))
-    probe_out = Path(tempfile.mkdtemp(prefix="rgd-probe-")) / "probe.json"
-    probe = subprocess.Popen(
-        [sys.executable, "-m", "rgd.machine_probe", str(probe_out), "--rt-priority", "50"],
-        preexec_fn=die_with_parent,
-    )
+    probe_dir = Path(tempfile.mkdtemp(prefix="rgd-probe-"))
+    probes = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "rgd.machine_probe",
+                str(probe_dir / f"cpu{k}.json"),
+                "--rt-priority",
+                "50",
+                "--cpu",
+                str(k),
+            ],
+            preexec_fn=die_with_parent,
+        )  # fmt: skip
+        for k in sorted(os.sched_getaffinity(0))
+    ]
     try:
         rep = _soak(cfg, sim_args, extra, echo)
     finally:
-        probe.terminate()
-        probe.wait(timeout=10)
-    witness = json.loads(probe_out.read_text()) if probe_out.exists() else None
-    shutil.rmtree(probe_out.parent, ignore_errors=True)
+        for p in probes:
+            p.terminate()
+        for p in probes:
+            p.wait(timeout=10)
+    witness = _merge_probes(sorted(probe_dir.glob("cpu*.json")))
+    shutil.rmtree(probe_dir, ignore_errors=True)
     return {**rep, **_attribute(rep.pop("_fault_mono"), rep.pop("_late_ticks"), witness)}
+
+
+def _merge_probes(paths: list[Path]) -> dict | None:
+    """One witness from the per-CPU probes: a stall on any CPU is a machine stall."""
+    runs = [json.loads(p.read_text()) for p in paths]
+    if not runs:
+        return None
+    gaps = sorted(g for r in runs for g in r["gaps"])
+    return {"threshold_ms": runs[0]["threshold_ms"], "gaps": gaps,
+            "scheduling": f"{runs[0]['scheduling']}, one probe per CPU ({len(runs)})"}  # fmt: skip
 
 
 def _attribute(fault_mono: list[float], late_ticks: list, witness: dict | None) -> dict:
