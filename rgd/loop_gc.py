@@ -23,9 +23,11 @@ class LoopGc:
         gc.disable()
         return self
 
-    def idle(self, k: int, free: bool) -> None:
-        """At iteration ``k``; ``free``: the rest of the period can afford a short pass."""
-        if free and k % self.every == 0:
+    def idle(self, pacer, allowed: bool = True) -> None:
+        """After an iteration of ``pacer``'s loop: a short pass every ``every`` iterations,
+        when ``allowed`` and at least half of the period is still free."""
+        free = pacer.deadline + 0.5 * pacer.period > pacer.clock.now()
+        if allowed and free and pacer.k % self.every == 0:
             gc.collect(0)
             self.collections += 1
 

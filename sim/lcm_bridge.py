@@ -170,9 +170,7 @@ class SimBridge:
                         viewer.sync()
                     status.maybe_print(self)
                     if pacer:
-                        loop_gc.idle(
-                            pacer.k, pacer.deadline + 0.5 * pacer.period > time.monotonic()
-                        )
+                        loop_gc.idle(pacer)
             finally:
                 if viewer is not None:
                     viewer.close()

@@ -316,31 +316,32 @@ class Daemon:
         pacer = None
         try:
             self.start()
-            self.gc.__enter__()
-            pacer = Pacer(cfg.period)
-            t_start = time.monotonic()
-            while not self.stop_requested:
-                late = pacer.wait()
-                now = time.monotonic()
-                self.stalls.mark(now)
-                t0 = time.perf_counter()
-                self._service(now)
-                self.ctrl.tick(now)
-                self.ticks.add(
-                    now, late, self.ctrl, self.worker.generating, time.perf_counter() - t0
-                )
-                self._telemetry(now, pacer)
-                if cfg.duration_s and now - t_start >= cfg.duration_s:
-                    self.exit_reason = "duration reached"
-                    break
-                if self._waited_too_long(now, t_start):
-                    self.exit_reason = "no lowstate"
-                    break
-                self._idle_gc(pacer)
+            with self.gc:
+                pacer = Pacer(cfg.period)
+                self._loop(pacer)
         finally:
-            self.gc.__exit__()
             self.shutdown(pacer)
         return self.summary(pacer)
+
+    def _loop(self, pacer: Pacer) -> None:
+        cfg = self.cfg
+        t_start = time.monotonic()
+        while not self.stop_requested:
+            late = pacer.wait()
+            now = time.monotonic()
+            self.stalls.mark(now)
+            t0 = time.perf_counter()
+            self._service(now)
+            self.ctrl.tick(now)
+            self.ticks.add(now, late, self.ctrl, self.worker.generating, time.perf_counter() - t0)
+            self._telemetry(now, pacer)
+            if cfg.duration_s and now - t_start >= cfg.duration_s:
+                self.exit_reason = "duration reached"
+                break
+            if self._waited_too_long(now, t_start):
+                self.exit_reason = "no lowstate"
+                break
+            self._idle_gc(pacer)
 
     def _waited_too_long(self, now: float, t_start: float) -> bool:
         t = self.cfg.wait_state_timeout_s
@@ -352,9 +353,8 @@ class Daemon:
         )
 
     def _idle_gc(self, pacer: Pacer) -> None:
-        """Young-generation collection only when the rest of the period is free."""
-        free = pacer.deadline + self.cfg.period - time.monotonic() > 0.5 * self.cfg.period
-        self.gc.idle(pacer.k, free and self.ctrl.mode != Mode.EXECUTE)
+        """Young-generation collection only outside motions, when the period has room."""
+        self.gc.idle(pacer, allowed=self.ctrl.mode != Mode.EXECUTE)
 
     def _service(self, now: float) -> None:
         link = self.link

@@ -23,7 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from train.compare.common import commit, machine, md_table, quick_artifact, quick_data, write_json
+from train.compare.common import (
+    commit,
+    finish_report,
+    machine,
+    md_table,
+    quick_artifact,
+    quick_data,
+)
 from train.compare.config import EvalAblationsConfig
 
 ABLATION_FAMILIES = ("squat", "wave_right", "spin")  # quick data: spin is a held-out family
@@ -218,14 +225,7 @@ def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
     res["head"] = {"not_run": HEAD_NOT_RUN}
     res.update(data=data, heldout_families=list(cfg.heldout_families), machine=machine(),
                commit=commit(), config=cfg.model_dump(mode="json"))  # fmt: skip
-    res["markdown"] = markdown(res)
-    res["wall_s"] = round(time.monotonic() - t_start, 1)
-    if cfg.json_path:
-        write_json(res, cfg.json_path)
-    if cfg.markdown:
-        Path(cfg.markdown).parent.mkdir(parents=True, exist_ok=True)
-        Path(cfg.markdown).write_text(res["markdown"] + "\n")
-    return res
+    return finish_report(res, cfg, t_start, markdown)
 
 
 def markdown(res: dict) -> str:

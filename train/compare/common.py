@@ -7,6 +7,7 @@ import math
 import os
 import platform
 import subprocess
+import time
 from pathlib import Path
 
 QUICK_FAMILIES = ("squat", "wave_right")
@@ -111,6 +112,18 @@ def write_json(res: dict, path: str | Path) -> Path:
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps(clean(res), indent=1, allow_nan=False, default=str) + "\n")
     return p
+
+
+def finish_report(res: dict, cfg, t_start: float, markdown) -> dict:
+    """Add the Markdown and the wall time, write ``cfg.json_path`` / ``cfg.markdown`` if set."""
+    res["markdown"] = markdown(res)
+    res["wall_s"] = round(time.monotonic() - t_start, 1)
+    if cfg.json_path:
+        write_json(res, cfg.json_path)
+    if cfg.markdown:
+        Path(cfg.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(cfg.markdown).write_text(res["markdown"] + "\n")
+    return res
 
 
 def headline(res: dict) -> dict:

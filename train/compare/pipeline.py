@@ -32,13 +32,13 @@ import numpy as np
 
 from train.compare.common import (
     commit,
+    finish_report,
     fmt,
     headline,
     machine,
     md_table,
     quick_artifact,
     quick_data,
-    write_json,
 )
 from train.compare.config import EvalPipelineConfig
 
@@ -239,14 +239,7 @@ def _finish(res: dict, cfg: EvalPipelineConfig, data: str, prompts, t_start: flo
         else None,
         config=cfg.model_dump(mode="json"),
     )
-    res["markdown"] = markdown(res)
-    res["wall_s"] = round(time.monotonic() - t_start, 1)
-    if cfg.json_path:
-        write_json(res, cfg.json_path)
-    if cfg.markdown:
-        Path(cfg.markdown).parent.mkdir(parents=True, exist_ok=True)
-        Path(cfg.markdown).write_text(res["markdown"] + "\n")
-    return res
+    return finish_report(res, cfg, t_start, markdown)
 
 
 def markdown(res: dict) -> str:
