@@ -18,11 +18,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
-from rgd.procutil import set_fifo
+from rgd.procutil import die_with_parent, set_fifo
 
 
 def probe(seconds: float, threshold_s: float, stop=lambda: False) -> list[tuple[float, float]]:
@@ -41,6 +45,48 @@ def probe(seconds: float, threshold_s: float, stop=lambda: False) -> list[tuple[
 def overlapping(gaps: list[list[float]], t: float, before_s: float, after_s: float) -> list:
     """Gaps [start, length] that overlap the window [t - before_s, t + after_s]."""
     return [g for g in gaps if g[0] <= t + after_s and g[0] + g[1] >= t - before_s]
+
+
+class MachineWitness:
+    """``with MachineWitness() as w: ...`` runs one probe per CPU (SCHED_FIFO where permitted)
+    for the block; afterwards ``w.result`` is the merged witness (a stall on any CPU is a
+    machine stall) or None if no probe reported, and ``w.stalls_near(t, ...)`` its gaps."""
+
+    def __init__(self, rt_priority: int | None = 50, threshold_ms: float = 20.0):
+        self.rt_priority, self.threshold_ms = rt_priority, threshold_ms
+        self.result: dict | None = None
+        self._dir: Path | None = None
+        self._procs: list[subprocess.Popen] = []
+
+    def __enter__(self) -> MachineWitness:
+        self._dir = Path(tempfile.mkdtemp(prefix="rgd-probe-"))
+        prio = ["--rt-priority", str(self.rt_priority)] if self.rt_priority else []
+        for k in sorted(os.sched_getaffinity(0)):
+            args = [sys.executable, "-m", "rgd.machine_probe", str(self._dir / f"cpu{k}.json"),
+                    "--threshold-ms", str(self.threshold_ms), "--cpu", str(k), *prio]  # fmt: skip
+            self._procs.append(subprocess.Popen(args, preexec_fn=die_with_parent))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for p in self._procs:
+            p.terminate()
+        for p in self._procs:
+            p.wait(timeout=10)
+        self.result = merge(sorted(self._dir.glob("cpu*.json")))
+        shutil.rmtree(self._dir, ignore_errors=True)
+
+    def stalls_near(self, t: float, before_s: float = 1.0, after_s: float = 0.2) -> list:
+        return overlapping(self.result["gaps"], t, before_s, after_s) if self.result else []
+
+
+def merge(paths: list[Path]) -> dict | None:
+    """One witness from the per-CPU probes' files."""
+    runs = [json.loads(p.read_text()) for p in paths]
+    if not runs:
+        return None
+    gaps = sorted(g for r in runs for g in r["gaps"])
+    return {"threshold_ms": runs[0]["threshold_ms"], "gaps": gaps,
+            "scheduling": f"{runs[0]['scheduling']}, one probe per CPU ({len(runs)})"}  # fmt: skip
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -214,6 +214,7 @@ class SimBridge:
         if pacer is not None:
             out["period_error_p50_ms"] = round(pacer.stats.percentile_ms(50), 4)
             out["period_error_p99_ms"] = round(pacer.stats.percentile_ms(99), 4)
+            out["period_error_max_ms"] = round(pacer.stats.percentile_ms(100), 4)
             out["late_ticks"] = pacer.stats.missed
             out["stalls"] = self.stalls.summary()
         return out

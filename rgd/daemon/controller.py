@@ -304,17 +304,15 @@ class Controller:
         if self.mode == Mode.DAMP:
             self._send_damping(st)
             return
+        # Our own stall is named first: after a frozen loop the state is stale
+        # too, but only because we were not there to read it.
+        stalled = self._watchdog(prev, now)
         stale = self.monitor.stale(st, now)
-        if stale:
+        if stalled or stale:
             if self.mode != Mode.WAIT_STATE:
-                self.fault(stale, st, now)
+                self.fault(stalled or stale, st, now)
             return
-        reason = (
-            self._watchdog(prev, now)
-            or self.monitor.check(st)
-            or self._link_fault(now)
-            or self._motor_fault(st)
-        )
+        reason = self.monitor.check(st) or self._link_fault(now) or self._motor_fault(st)
         if reason:
             self.fault(reason, st, now)
             return

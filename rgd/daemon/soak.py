@@ -3,12 +3,6 @@ growth, deadline misses, jitter percentiles over time, faults and prompt outcome
 
 from __future__ import annotations
 
-import json
-import os
-import shutil
-import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -19,8 +13,7 @@ from rgd.config import RgdConfig
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess
 from rgd.daemon.ticklog import load_ticks
-from rgd.machine_probe import overlapping
-from rgd.procutil import die_with_parent
+from rgd.machine_probe import MachineWitness, overlapping
 from rgd.protocol import DEFAULT_LCM_URL
 
 PROMPTS = (
@@ -78,43 +71,9 @@ def run_soak(cfg: SoakConfig, echo=print) -> dict:
     if cfg.rt_priority is not None:
         sim_args += (f"--rt-priority={cfg.rt_priority}",)
         extra = ("--rt-priority", str(cfg.rt_priority))
-    probe_dir = Path(tempfile.mkdtemp(prefix="rgd-probe-"))
-    probes = [
-        subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "rgd.machine_probe",
-                str(probe_dir / f"cpu{k}.json"),
-                "--rt-priority",
-                "50",
-                "--cpu",
-                str(k),
-            ],
-            preexec_fn=die_with_parent,
-        )  # fmt: skip
-        for k in sorted(os.sched_getaffinity(0))
-    ]
-    try:
+    with MachineWitness() as machine:
         rep = _soak(cfg, sim_args, extra, echo)
-    finally:
-        for p in probes:
-            p.terminate()
-        for p in probes:
-            p.wait(timeout=10)
-    witness = _merge_probes(sorted(probe_dir.glob("cpu*.json")))
-    shutil.rmtree(probe_dir, ignore_errors=True)
-    return {**rep, **_attribute(rep.pop("_fault_mono"), rep.pop("_late_ticks"), witness)}
-
-
-def _merge_probes(paths: list[Path]) -> dict | None:
-    """One witness from the per-CPU probes: a stall on any CPU is a machine stall."""
-    runs = [json.loads(p.read_text()) for p in paths]
-    if not runs:
-        return None
-    gaps = sorted(g for r in runs for g in r["gaps"])
-    return {"threshold_ms": runs[0]["threshold_ms"], "gaps": gaps,
-            "scheduling": f"{runs[0]['scheduling']}, one probe per CPU ({len(runs)})"}  # fmt: skip
+    return {**rep, **_attribute(rep.pop("_fault_mono"), rep.pop("_late_ticks"), machine.result)}
 
 
 def _attribute(fault_mono: list[float], late_ticks: list, witness: dict | None) -> dict:

@@ -14,6 +14,7 @@ import pytest
 
 import lcm_types as T
 from rgd.daemon.harness import wait_prompt_end
+from rgd.machine_probe import MachineWitness
 from tests.faults.rig import CTRL_URL, ROBOT_URL, TICK, Rig, record, rgd
 
 pytestmark = [pytest.mark.lcm, pytest.mark.faults]
@@ -135,7 +136,7 @@ def test_daemon_stall_200ms_watchdog(lcm_netns, random_artifacts):
         dt = time.monotonic() - t0
     assert s is not None
     record("200 ms daemon stall (SIGSTOP)", f"DAMP ({s.fault_reason})", dt)
-    assert s.fault_reason.startswith(("watchdog", "robot motors in damping"))
+    assert s.fault_reason.startswith("watchdog")  # our own stall, named as such
 
 
 @pytest.mark.slow  # as test_packet_loss
@@ -153,7 +154,8 @@ def test_sender_clock_jump(lcm_netns, random_artifacts, jump_s):
 
 
 def test_second_daemon_refused(lcm_netns, random_artifacts):
-    with Rig(random_artifacts) as rig:
+    with MachineWitness() as machine, Rig(random_artifacts) as rig:
+        ours = {c.source_id for _, c in rig.lowcmds()}
         t0 = time.monotonic()
         r = subprocess.run(
             rgd("serve", "--artifacts", random_artifacts, "--lcm-url", ROBOT_URL),
@@ -163,9 +165,16 @@ def test_second_daemon_refused(lcm_netns, random_artifacts):
         )
         dt = time.monotonic() - t0
         s = rig.status()
+        t1 = time.monotonic()
+        sources = {c.source_id for _, c in rig.lowcmds()}
     record("second daemon on the same URL", "refused at start (exit 1)", dt)
     assert r.returncode == 1 and "another controller" in r.stderr
-    assert s.state_name == "IDLE"
+    assert len(ours) == 1 and sources == ours, "the refused daemon put commands on the wire"
+    if s.state_name != "IDLE":  # only a host freeze may take the first one down meanwhile
+        assert s.fault_reason.startswith(("stale state", "watchdog")), s.fault_reason
+        assert machine.stalls_near(t1, before_s=t1 - t0, after_s=0.0), (
+            f"first daemon left IDLE ({s.fault_reason}) with no machine stall"
+        )
 
 
 def test_artifact_swapped_on_disk(lcm_netns, random_artifacts, tmp_path):
