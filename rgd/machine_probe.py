@@ -6,7 +6,7 @@ same moment they do, the machine (the hypervisor, another process, the kernel) t
 from everyone; when they stall and it does not, the cause is in rgd. ``rgd soak`` runs one
 and marks each fault as coinciding with a machine stall or not.
 
-    python -m rgd.machine_probe OUT.json [--seconds S] [--threshold-ms 20] [--rt-priority P]
+    python -m rgd.machine_probe OUT.json [--seconds S] [--threshold-ms 5] [--rt-priority P]
         [--cpu K]
 
 A host can take one virtual CPU and leave the other running, so ``rgd soak`` pins one probe
@@ -27,6 +27,11 @@ import time
 from pathlib import Path
 
 from rgd.procutil import die_with_parent, set_fifo
+
+# Well under the 10 ms that counts as a late wake-up of the 50 Hz loop, so every host stall
+# long enough to make the loop late is witnessed; well above the ~0.1 ms wake-up jitter of a
+# SCHED_FIFO sleeper.
+THRESHOLD_MS = 5.0
 
 
 def probe(seconds: float, threshold_s: float, stop=lambda: False) -> list[tuple[float, float]]:
@@ -52,7 +57,7 @@ class MachineWitness:
     for the block; afterwards ``w.result`` is the merged witness (a stall on any CPU is a
     machine stall) or None if no probe reported, and ``w.stalls_near(t, ...)`` its gaps."""
 
-    def __init__(self, rt_priority: int | None = 50, threshold_ms: float = 20.0):
+    def __init__(self, rt_priority: int | None = 50, threshold_ms: float = THRESHOLD_MS):
         self.rt_priority, self.threshold_ms = rt_priority, threshold_ms
         self.result: dict | None = None
         self._dir: Path | None = None
@@ -93,7 +98,7 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out")
     ap.add_argument("--seconds", type=float, default=24 * 3600.0)
-    ap.add_argument("--threshold-ms", type=float, default=20.0)
+    ap.add_argument("--threshold-ms", type=float, default=THRESHOLD_MS)
     ap.add_argument("--rt-priority", type=int, default=None)
     ap.add_argument("--cpu", type=int, default=None, help="Pin the probe to this CPU.")
     a = ap.parse_args(argv)

@@ -8,7 +8,7 @@ import subprocess
 import sys
 import time
 
-from rgd.machine_probe import overlapping, probe
+from rgd.machine_probe import THRESHOLD_MS, MachineWitness, overlapping, probe
 from tests.conftest import REPO
 
 
@@ -36,5 +36,19 @@ def test_frozen_probe_records_the_gap(tmp_path):
     p.terminate()
     assert p.wait(timeout=10) == 0
     w = json.loads(out.read_text())
-    assert w["threshold_ms"] == 20.0
+    assert w["threshold_ms"] == THRESHOLD_MS
     assert any(g >= 0.25 for _, g in w["gaps"]), w["gaps"]
+
+
+def test_witness_merges_one_probe_per_cpu():
+    with MachineWitness(rt_priority=None) as w:
+        time.sleep(1.0)
+        frozen = w._procs[0]
+        frozen.send_signal(signal.SIGSTOP)
+        t = time.monotonic()
+        time.sleep(0.3)
+        frozen.send_signal(signal.SIGCONT)
+        time.sleep(0.2)
+    assert f"one probe per CPU ({len(w._procs)})" in w.result["scheduling"]
+    assert [g for g in w.stalls_near(t, before_s=0.1, after_s=0.5) if g[1] >= 0.25]
+    assert not w.stalls_near(t - 5.0, before_s=0.1, after_s=0.1)

@@ -62,13 +62,13 @@ def test_latency_window_and_motor_timeout(lcm_netns, spawn):
     lat_ms = np.array([(applied[k] - sent[k]) / 1e3 for k in applied])
     assert len(lat_ms) >= 140, f"only {len(lat_ms)} of 150 commands seen applied"
     summary = json.loads(out)
-    # The sim's own delay: 18-30 ms from receipt, applied at the next 2 ms tick.
+    # The sim's own delay: 18-30 ms from receipt, applied at the nearest 2 ms tick.
     injected = summary["injected_delay_ms"]
-    assert injected["min"] >= 18.0 and injected["max"] <= 32.0, injected
+    assert injected["min"] >= 17.0 and injected["max"] <= 31.0, injected
     # End to end adds the wire, a receive that waits out one physics step (<= 1 ms), and
     # however late the sim's own tick woke (measured by the sim, so a host stall is seen).
     late_ms = summary["period_error_max_ms"]
-    assert lat_ms.min() >= 16.0 and lat_ms.max() <= 32.0 + 1.0 + late_ms, (lat_ms, late_ms)
+    assert lat_ms.min() >= 17.0 and lat_ms.max() <= 31.0 + 1.0 + late_ms, (lat_ms, late_ms)
     assert lat_ms.max() - lat_ms.min() > 6.0, "delays should spread over the window"
     assert np.percentile(lat_ms, 10) < 22.0 and np.percentile(lat_ms, 90) > 26.0
 
