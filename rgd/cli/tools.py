@@ -12,7 +12,20 @@ from rgd.cli.app import app, fail
 from rgd.protocol import DEFAULT_LCM_URL
 
 UrlOpt = Annotated[str, typer.Option("--lcm-url", help="LCM URL (UDP multicast).")]
-ArtOpt = Annotated[str, typer.Option(help="Artifact directory.")]
+ArtOpt = Annotated[
+    str,
+    typer.Option(
+        help="Artifact directory (without trained artifacts/default: untrained placeholders, "
+        "announced)."
+    ),
+]
+GantryOpt = Annotated[
+    bool | None,
+    typer.Option(
+        "--gantry/--no-gantry",
+        help="Hang the robot on the sim's gantry [default: iff the student is untrained].",
+    ),
+]
 
 
 @app.command("demo")
@@ -22,10 +35,7 @@ def demo_cmd(
     artifacts: ArtOpt = "artifacts/default",
     duration: Annotated[float | None, typer.Option(help="Motion length [s].")] = None,
     log_dir: Annotated[str | None, typer.Option(help="Keep the session log here.")] = None,
-    gantry: Annotated[
-        bool,
-        typer.Option("--gantry", help="Hang the robot on the sim's gantry (untrained artifacts)."),
-    ] = False,
+    gantry: GantryOpt = None,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
@@ -58,6 +68,7 @@ def latency_cmd(
     artifacts: ArtOpt = "artifacts/default",
     student_iters: Annotated[int, typer.Option(help="Student calls per DDIM setting.")] = 2000,
     log_dir: Annotated[str | None, typer.Option(help="Keep the session here.")] = None,
+    gantry: GantryOpt = None,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
 ) -> None:
     """Measure student inference, LCM latency, loop jitter, prompt -> action, state -> applied."""
@@ -76,6 +87,7 @@ def latency_cmd(
         artifacts=artifacts,
         duration_s=duration,
         student_iters=student_iters,
+        gantry=gantry,
         lcm_url=lcm_url,
         log_dir=log_dir or tmp.name,
     )
@@ -125,7 +137,7 @@ def soak_cmd(
     ] = None,
     artifacts: ArtOpt = "artifacts/default",
     prompt_every: Annotated[float, typer.Option(help="Prompt period [s].")] = 4.0,
-    gantry: Annotated[bool, typer.Option("--gantry", help="Hang the robot on the gantry.")] = False,
+    gantry: GantryOpt = None,
     log_dir: Annotated[str | None, typer.Option(help="Keep the session here.")] = None,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
     rt_priority: Annotated[
@@ -150,6 +162,8 @@ def soak_cmd(
         fail(f"soak failed: {e}", code=1)
     for k in (
         "minutes",
+        "artifacts",
+        "gantry",
         "missed_deadlines",
         "rss_growth_pct",
         "faults",

@@ -11,6 +11,7 @@ from rgd.config import RgdConfig
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log, render_video, summarize
+from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts
 from rgd.protocol import DEFAULT_LCM_URL
 
 FALL_HEIGHT_M = 0.45
@@ -21,12 +22,13 @@ class DemoConfig(RgdConfig):
 
     prompt: str = Field(description="What the robot should do.")
     out: str = Field("run.mp4", description="MP4 to write.")
-    artifacts: str = Field("artifacts/default", description="Artifact directory.")
+    artifacts: str = Field(DEFAULT_ARTIFACTS, description="Artifact directory.")
     duration_s: float | None = Field(None, gt=0.0, le=30.0, description="Motion length [s].")
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (UDP multicast).")
     log_dir: str | None = Field(None, description="Keep the session log here.")
-    gantry: bool = Field(
-        False, description="Hang the robot on the sim's gantry (for untrained artifacts)."
+    gantry: bool | None = Field(
+        None,
+        description="Hang the robot on the sim's gantry (default: iff the student is untrained).",
     )
     settle_s: float = Field(
         1.0, ge=0.0, le=10.0, description="Keep recording after the motion [s]."
@@ -38,8 +40,9 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
     t0 = time.monotonic()
     out_path = Path(cfg.out)
     log_dir = cfg.log_dir or str(out_path.with_name(out_path.stem + "_session"))
-    sim_args = ("--gantry",) if cfg.gantry else ()
-    with DaemonProcess(cfg.artifacts, cfg.lcm_url, log_dir, sim_args=sim_args) as d:
+    artifacts, gantry = resolve_tool_artifacts(cfg.artifacts, cfg.gantry, echo)
+    sim_args = ("--gantry",) if gantry else ()
+    with DaemonProcess(artifacts, cfg.lcm_url, log_dir, sim_args=sim_args) as d:
         echo("starting rgd sim + rgd serve ...")
         d.wait_state("IDLE", timeout=cfg.timeout_s)
         echo(f"robot idle after {time.monotonic() - t0:.1f} s; prompt: {cfg.prompt!r}")
@@ -57,6 +60,8 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
     ended = by_kind.get("finished") or by_kind.get("preempted") or by_kind.get("rejected")
     out = {
         "prompt": cfg.prompt,
+        "artifacts": artifacts,
+        "gantry": gantry,
         "events": kinds,
         "prompt_to_first_action_ms": round(started.since_prompt_ms, 1) if started else None,
         "first_token_ms": round(ended.first_token_ms, 1) if ended else None,
@@ -80,6 +85,7 @@ def format_demo(d: dict) -> str:
     return "\n".join(
         [
             f"prompt            {d['prompt']!r}",
+            f"artifacts         {d['artifacts']}" + (" (robot on the gantry)" if d["gantry"] else ""),
             f"events            {' -> '.join(d['events']) or '-'}",
             f"prompt -> motion  {d['prompt_to_first_action_ms']} ms "
             f"(first token {d['first_token_ms']} ms, full latent {d['full_latent_ms']} ms)",

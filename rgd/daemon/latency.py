@@ -19,6 +19,7 @@ from rgd.config import RgdConfig
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log, state_to_applied_ms
 from rgd.daemon.ticklog import load_ticks
+from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts
 from rgd.protocol import DEFAULT_LCM_URL, LOWSTATE
 
 PROMPTS = (
@@ -32,13 +33,17 @@ PROMPTS = (
 
 
 class LatencyConfig(RgdConfig):
-    artifacts: str = Field("artifacts/default", description="Artifact directory.")
+    artifacts: str = Field(DEFAULT_ARTIFACTS, description="Artifact directory.")
     duration_s: float = Field(
         20.0, ge=4.0, le=3600.0, description="Measuring time with the daemon, half idle [s]."
     )
     student_iters: int = Field(2000, ge=50, description="Student calls per DDIM setting.")
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (UDP multicast).")
     log_dir: str | None = Field(None, description="Keep the session here.")
+    gantry: bool | None = Field(
+        None,
+        description="Hang the robot on the sim's gantry (default: iff the student is untrained).",
+    )
 
 
 def pct(a, qs=(50, 99)) -> dict:
@@ -76,14 +81,16 @@ def bench_student(artifacts: str, iters: int) -> dict[int, dict]:
 
 
 def run_latency(cfg: LatencyConfig, echo=print) -> dict:
+    artifacts, gantry = resolve_tool_artifacts(cfg.artifacts, cfg.gantry, echo)
     echo("student inference (1 thread) ...")
-    student = bench_student(cfg.artifacts, cfg.student_iters)
+    student = bench_student(artifacts, cfg.student_iters)
     from policies.artifact import load_artifact
 
-    default_steps = int(load_artifact(cfg.artifacts).manifest.ddim_steps)
+    default_steps = int(load_artifact(artifacts).manifest.ddim_steps)
     echo("starting rgd serve --sim ...")
     prompts = []
-    with DaemonProcess(cfg.artifacts, cfg.lcm_url, cfg.log_dir) as d:
+    sim_args = ("--gantry",) if gantry else ()
+    with DaemonProcess(artifacts, cfg.lcm_url, cfg.log_dir, sim_args=sim_args) as d:
         d.wait_state("IDLE", timeout=120.0)
         t_idle0 = time.monotonic()
         echo(f"idle phase {cfg.duration_s / 2:.0f} s ...")
@@ -102,7 +109,8 @@ def run_latency(cfg: LatencyConfig, echo=print) -> dict:
         session = read_log(d.log_file())
         log_dir = str(d.log_dir)
     del t_idle0
-    return _report(cfg, student, default_steps, ticks, serve, sim, session, prompts, log_dir)
+    rep = _report(cfg, student, default_steps, ticks, serve, sim, session, prompts, log_dir)
+    return {**rep, "artifacts": artifacts, "gantry": gantry}
 
 
 def _report(cfg, student, default_steps, ticks, serve, sim, session, prompts, log_dir) -> dict:
@@ -158,7 +166,8 @@ def format_table(r: dict) -> str:
         return f"| {name:44s} | {d['p50']:8.3f} | {d['p99']:8.3f} | {d['max']:8.3f} |"
 
     lines = [
-        f"rgd latency on {r['machine']} (ms)",
+        f"rgd latency on {r['machine']} (ms), artifacts {r['artifacts']}"
+        + (" (robot on the gantry)" if r["gantry"] else ""),
         f"| {'measurement':44s} | {'p50':>8s} | {'p99':>8s} | {'max':>8s} |",
         f"|{'-' * 46}|{'-' * 10}|{'-' * 10}|{'-' * 10}|",
     ]

@@ -13,6 +13,7 @@ from rgd.config import RgdConfig
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess
 from rgd.daemon.ticklog import load_ticks
+from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts
 from rgd.machine_probe import MachineWitness, overlapping
 from rgd.protocol import DEFAULT_LCM_URL
 
@@ -25,14 +26,17 @@ PROMPTS = (
 
 class SoakConfig(RgdConfig):
     minutes: float = Field(2.0, gt=0.0, le=24 * 60, description="How long to run [min].")
-    artifacts: str = Field("artifacts/default", description="Artifact directory.")
+    artifacts: str = Field(DEFAULT_ARTIFACTS, description="Artifact directory.")
     prompt_every_s: float = Field(4.0, gt=0.5, le=600.0, description="Prompt period [s].")
     prompt_duration_s: float = Field(3.0, gt=0.0, le=30.0, description="Motion length [s].")
     sample_every_s: float = Field(5.0, gt=0.5, description="Memory sampling period [s].")
     warmup_fraction: float = Field(
         0.2, ge=0.0, lt=1.0, description="Memory growth is measured after this part of the run."
     )
-    gantry: bool = Field(False, description="Hang the robot on the sim's gantry.")
+    gantry: bool | None = Field(
+        None,
+        description="Hang the robot on the sim's gantry (default: iff the student is untrained).",
+    )
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (UDP multicast).")
     log_dir: str | None = Field(None, description="Keep the session here.")
     rt_priority: int | None = Field(
@@ -66,7 +70,9 @@ def descendants(pid: int) -> list[int]:
 
 
 def run_soak(cfg: SoakConfig, echo=print) -> dict:
-    sim_args: tuple[str, ...] = ("--gantry",) if cfg.gantry else ()
+    artifacts, gantry = resolve_tool_artifacts(cfg.artifacts, cfg.gantry, echo)
+    cfg = cfg.model_copy(update={"artifacts": artifacts, "gantry": gantry})
+    sim_args: tuple[str, ...] = ("--gantry",) if gantry else ()
     extra: tuple[str, ...] = ()
     if cfg.rt_priority is not None:
         sim_args += (f"--rt-priority={cfg.rt_priority}",)
@@ -187,6 +193,8 @@ def _report(cfg, samples, ticks, serve, status, faults, resets, outcomes, log_di
     counts = {k: outcomes.count(k) for k in sorted(set(outcomes))}
     return {
         "minutes": cfg.minutes,
+        "artifacts": cfg.artifacts,
+        "gantry": cfg.gantry,
         "missed_deadlines": int(serve["missed_deadlines"]),
         "ticks": int(serve["ticks"]),
         "rss_mb_start": round(float(warm[0, 2]), 1) if len(warm) else None,

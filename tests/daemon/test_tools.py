@@ -1,0 +1,81 @@
+"""The stack tools end to end (issue 3's acceptance commands): ``rgd demo`` writes a playable
+MP4 and ``rgd latency`` its JSON, on a fresh checkout with no trained ``artifacts/default``
+(announced placeholders, robot on the gantry); and how the tools pick artifacts and gantry."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from rgd.daemon.tool_artifacts import resolve_tool_artifacts
+from tests.conftest import rgd_exe
+
+
+def _trained_copy(random_artifacts: str, dst: Path) -> str:
+    """The random artifact with a manifest that no longer says placeholder."""
+    shutil.copytree(random_artifacts, dst)
+    m = json.loads((dst / "manifest.json").read_text())
+    m["training_config"] = {"student": "runs/student", "generator": "runs/generator"}
+    (dst / "manifest.json").write_text(json.dumps(m))
+    return str(dst)
+
+
+def test_gantry_follows_the_student(random_artifacts, tmp_path):
+    said: list[str] = []
+    assert resolve_tool_artifacts(random_artifacts, None, said.append) == (random_artifacts, True)
+    assert "untrained" in said[0] and "gantry" in said[0]
+    assert resolve_tool_artifacts(random_artifacts, False, said.append) == (
+        random_artifacts,
+        False,
+    )
+    trained = _trained_copy(random_artifacts, tmp_path / "trained")
+    said.clear()
+    assert resolve_tool_artifacts(trained, None, said.append) == (trained, False)
+    assert said == []
+
+
+def test_missing_artifacts_pass_through_to_the_loader(tmp_path):
+    missing = str(tmp_path / "nope")
+    assert resolve_tool_artifacts(missing, None, lambda m: None) == (missing, False)
+    assert not Path(missing).exists()  # only the default path gets placeholders
+
+
+@pytest.mark.lcm
+def test_demo_on_a_fresh_checkout_writes_a_playable_mp4(lcm_netns, tmp_path):
+    import imageio.v3 as iio
+
+    r = subprocess.run(
+        [*rgd_exe(), "demo", "wave your right hand", "--out", "run.mp4", "--duration", "1",
+         "--lcm-url", lcm_netns, "--json"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "WARNING: no trained artifacts at artifacts/default" in r.stderr
+    assert "hanging it on the sim's gantry" in r.stderr
+    res = json.loads(r.stdout)
+    assert res["artifacts"] == "artifacts/random" and res["gantry"] is True
+    assert (tmp_path / "artifacts/random/manifest.json").is_file()
+    assert res["events"][:2] == ["accepted", "started"] and "finished" in res["events"]
+    frames = list(iio.imiter(tmp_path / "run.mp4"))
+    assert len(frames) >= 25 and frames[0].ndim == 3 and frames[0].std() > 1.0
+
+
+@pytest.mark.lcm
+def test_latency_writes_the_acceptance_fields(lcm_netns, random_artifacts, tmp_path):
+    out = tmp_path / "out.json"
+    r = subprocess.run(
+        [*rgd_exe(), "latency", "--duration", "4", "--student-iters", "50", "--artifacts",
+         random_artifacts, "--json", str(out), "--lcm-url", lcm_netns],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    for k in ("student_p99_ms", "loop_jitter_p99_ms", "missed_deadlines",
+              "prompt_to_first_action_ms", "state_to_applied_ms_p50"):  # fmt: skip
+        assert res[k] is not None, k
+    assert res["gantry"] is True and res["student_p99_ms"] > 0
+    assert 17.0 <= res["state_to_applied_ms_p50"] <= 60.0
