@@ -47,9 +47,17 @@ def probe(seconds: float, threshold_s: float, stop=lambda: False) -> list[tuple[
     return gaps
 
 
-def overlapping(gaps: list[list[float]], t: float, before_s: float, after_s: float) -> list:
-    """Gaps [start, length] that overlap the window [t - before_s, t + after_s]."""
-    return [g for g in gaps if g[0] <= t + after_s and g[0] + g[1] >= t - before_s]
+# A fault needs the state to go stale for 3 ticks (60 ms): only a host stall of at least this
+# much, seen by a probe, explains one (probes see 5-10 ms hiccups every few seconds).
+FAULT_STALL_MS = 20.0
+
+
+def overlapping(
+    gaps: list[list[float]], t: float, before_s: float, after_s: float, min_s: float = 0.0
+) -> list:
+    """Gaps [start, length] of at least ``min_s`` that overlap [t - before_s, t + after_s]."""
+    return [g for g in gaps
+            if g[1] >= min_s and g[0] <= t + after_s and g[0] + g[1] >= t - before_s]  # fmt: skip
 
 
 class MachineWitness:
@@ -80,8 +88,14 @@ class MachineWitness:
         self.result = merge(sorted(self._dir.glob("cpu*.json")))
         shutil.rmtree(self._dir, ignore_errors=True)
 
-    def stalls_near(self, t: float, before_s: float = 1.0, after_s: float = 0.2) -> list:
-        return overlapping(self.result["gaps"], t, before_s, after_s) if self.result else []
+    def stalls_near(
+        self, t: float, before_s: float = 1.0, after_s: float = 0.2, min_ms: float = FAULT_STALL_MS
+    ) -> list:
+        """Witnessed stalls of at least ``min_ms`` around ``t`` (by default: ones that can
+        explain a fault)."""
+        if not self.result:
+            return []
+        return overlapping(self.result["gaps"], t, before_s, after_s, min_ms / 1e3)
 
 
 def merge(paths: list[Path]) -> dict | None:

@@ -17,6 +17,7 @@ def test_overlapping_window():
     assert overlapping(gaps, 10.5, before_s=1.0, after_s=0.2) == [[10.0, 0.05]]
     assert overlapping(gaps, 19.9, before_s=1.0, after_s=0.2) == [[20.0, 0.1]]
     assert overlapping(gaps, 15.0, before_s=1.0, after_s=0.2) == []
+    assert overlapping(gaps, 10.5, before_s=1.0, after_s=0.2, min_s=0.06) == []  # too short
 
 
 def test_quiet_run_returns_quickly():

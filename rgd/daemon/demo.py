@@ -85,7 +85,7 @@ def format_demo(d: dict) -> str:
     return "\n".join(
         [
             f"prompt            {d['prompt']!r}",
-            f"artifacts         {d['artifacts']}" + (" (robot on the gantry)" if d["gantry"] else ""),
+            f"artifacts         {d['artifacts']}" + (" (on the gantry)" if d["gantry"] else ""),
             f"events            {' -> '.join(d['events']) or '-'}",
             f"prompt -> motion  {d['prompt_to_first_action_ms']} ms "
             f"(first token {d['first_token_ms']} ms, full latent {d['full_latent_ms']} ms)",

@@ -14,7 +14,7 @@ from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess
 from rgd.daemon.ticklog import load_ticks
 from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts
-from rgd.machine_probe import MachineWitness, overlapping
+from rgd.machine_probe import FAULT_STALL_MS, MachineWitness, overlapping
 from rgd.protocol import DEFAULT_LCM_URL
 
 PROMPTS = (
@@ -89,16 +89,16 @@ def _attribute(fault_mono: list[float], late_ticks: list, witness: dict | None) 
         return {"machine": None, "faults_with_machine_stall": None,
                 "late_wakeups_with_machine_stall": None}  # fmt: skip
     gaps = witness["gaps"]
-    hit = [bool(overlapping(gaps, t, before_s=1.0, after_s=0.2)) for t in fault_mono]
-    late_hit = sum(
-        bool(overlapping(gaps, t - lt, before_s=0.05, after_s=lt)) for t, lt in late_ticks
-    )
+    hit = [bool(overlapping(gaps, t, 1.0, 0.2, FAULT_STALL_MS / 1e3)) for t in fault_mono]
+    # a wake-up L late is the machine's if a probe lost at least L/2 in that interval
+    late_hit = sum(bool(overlapping(gaps, t - lt, 0.05, lt, lt / 2)) for t, lt in late_ticks)
     worst = sorted(gaps, key=lambda g: -g[1])[:10]
     return {
         "machine": {
             "probe_scheduling": witness["scheduling"],
             "stalls_over_ms": witness["threshold_ms"],
             "stalls": len(gaps),
+            f"stalls_over_{FAULT_STALL_MS:g}ms": sum(g[1] * 1e3 >= FAULT_STALL_MS for g in gaps),
             "worst_ms": [round(g[1] * 1e3, 1) for g in worst],
         },
         "faults_with_machine_stall": hit,

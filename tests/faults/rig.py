@@ -60,6 +60,7 @@ class Rig:
         netem: tuple | None = None,
         log_dir: Path | None = None,
         serve_prefix: tuple[str, ...] = (),
+        serve_args: tuple[str, ...] = (),
     ):
         self.artifacts = artifacts
         self.sim_args = (*SIM_ARGS, *sim_args)
@@ -67,6 +68,7 @@ class Rig:
         self.ctrl_url = CTRL_URL if netem is not None else ROBOT_URL
         self.log_dir = log_dir
         self.serve_prefix = serve_prefix
+        self.serve_args = serve_args
         self.sim: subprocess.Popen | None = None
         self.netem: subprocess.Popen | None = None
         self.daemon: DaemonProcess | None = None
@@ -104,7 +106,9 @@ class Rig:
                 stderr=subprocess.PIPE,
                 text=True,
             )
-        self.daemon = DaemonProcess(self.artifacts, self.ctrl_url, self.log_dir, sim=False)
+        self.daemon = DaemonProcess(
+            self.artifacts, self.ctrl_url, self.log_dir, extra=self.serve_args, sim=False
+        )
         if self.serve_prefix:
             self.daemon.args = [*self.serve_prefix, *self.daemon.args]
         self.daemon.__enter__()

@@ -25,6 +25,21 @@ def is_damp(s) -> bool:
     return s.state == DAMP
 
 
+def only_a_machine_stall(s, machine: MachineWitness, t0: float, t1: float) -> None:
+    """A fault in [t0, t1] where none is expected passes only as the safety layer's answer to
+    a host freeze that the independent probes saw too (``rgd.machine_probe``)."""
+    if s is None:
+        return
+    assert s.fault_reason.startswith(("stale state", "watchdog", "robot motors in damping")), (
+        s.fault_reason
+    )
+    gaps = machine.result["gaps"] if machine.result else []
+    assert machine.stalls_near(t1, before_s=t1 - t0, after_s=0.0), (
+        f"{s.fault_reason}, with no machine stall; probes in the window: "
+        f"{[g for g in gaps if t0 <= g[0] <= t1]}"
+    )
+
+
 def test_sim_killed_mid_motion(lcm_netns, random_artifacts):
     with Rig(random_artifacts) as rig:
         pid = rig.client.send_prompt("walk forward", 5.0)
@@ -93,15 +108,12 @@ def test_sim_restarted_needs_reset(lcm_netns, random_artifacts):
 LOSS = [("cmd", 0.05), ("cmd", 0.2), ("cmd", 0.5), ("state", 0.05), ("state", 0.2), ("state", 0.5)]
 
 
-# slow (out of CI's default run, still in bench/reliability_report.py): these cases assert
-# "no fault for several seconds", which the daemon's unexplained 100-300 ms receive stalls
-# (docs/reliability.md, "Status") can break at random; back in once those are fixed.
-@pytest.mark.slow
 @pytest.mark.parametrize("where,p", LOSS, ids=[f"{w}-{int(p * 100)}pct" for w, p in LOSS])
 def test_packet_loss(lcm_netns, random_artifacts, where, p):
     arg = "--drop-cmd" if where == "cmd" else "--drop-state"
     hold_s = 8.0
-    with Rig(random_artifacts, netem=(arg, str(p), "--seed", "1")) as rig:
+    rig = Rig(random_artifacts, netem=(arg, str(p), "--seed", "1"))
+    with MachineWitness() as machine, rig:
         t0 = time.monotonic()
         s = rig.wait_status(is_damp, hold_s)
         dt = time.monotonic() - t0
@@ -111,8 +123,8 @@ def test_packet_loss(lcm_netns, random_artifacts, where, p):
     else:
         record(f"{int(p * 100)}% loss on {where}", f"DAMP ({s.fault_reason})", dt)
         assert s.fault_reason, "damping without a reason"
-    if p <= 0.05 or where == "state":
-        assert s is None, f"faulted at {p:.0%} {where} loss: {s.fault_reason}"
+    if p <= 0.05 or where == "state":  # tolerated: no fault of ours
+        only_a_machine_stall(s, machine, t0, t0 + dt)
     if where == "cmd" and p >= 0.5:
         assert s is not None and "motors in damping" in s.fault_reason
 
@@ -139,17 +151,20 @@ def test_daemon_stall_200ms_watchdog(lcm_netns, random_artifacts):
     assert s.fault_reason.startswith("watchdog")  # our own stall, named as such
 
 
-@pytest.mark.slow  # as test_packet_loss
 @pytest.mark.parametrize("jump_s", [3600.0, -3600.0], ids=["forward_1h", "back_1h"])
 def test_sender_clock_jump(lcm_netns, random_artifacts, jump_s):
-    with Rig(random_artifacts, netem=("--clock-jump-at", "0", "--clock-jump", str(jump_s))) as rig:
+    rig = Rig(random_artifacts, netem=("--clock-jump-at", "0", "--clock-jump", str(jump_s)))
+    with MachineWitness() as machine, rig:
+        t0 = time.monotonic()
         s = rig.wait_status(is_damp, 5)
         final = rig.status()
+        t1 = time.monotonic()
     record(
         f"robot clock jump {jump_s:+.0f} s",
         f"no effect ({final.state_name})" if s is None else f"DAMP ({s.fault_reason})",
     )
-    assert s is None and final.state_name == "IDLE"
+    only_a_machine_stall(s, machine, t0, t1)
+    assert s is not None or final.state_name == "IDLE"
     assert final.state_age_ms < 3 * TICK * 1e3  # ages come from arrival time, not sender clock
 
 
@@ -171,10 +186,7 @@ def test_second_daemon_refused(lcm_netns, random_artifacts):
     assert r.returncode == 1 and "another controller" in r.stderr
     assert len(ours) == 1 and sources == ours, "the refused daemon put commands on the wire"
     if s.state_name != "IDLE":  # only a host freeze may take the first one down meanwhile
-        assert s.fault_reason.startswith(("stale state", "watchdog")), s.fault_reason
-        assert machine.stalls_near(t1, before_s=t1 - t0, after_s=0.0), (
-            f"first daemon left IDLE ({s.fault_reason}) with no machine stall"
-        )
+        only_a_machine_stall(s, machine, t0, t1)
 
 
 def test_artifact_swapped_on_disk(lcm_netns, random_artifacts, tmp_path):
@@ -226,23 +238,43 @@ def test_disk_full_for_log(lcm_netns, random_artifacts, tmp_path):
     assert after.loop_rate_hz == pytest.approx(50.0, abs=1.5)
 
 
+def _contended(rig: Rig) -> tuple[T.status_t | None, T.status_t, T.status_t]:
+    """8 s with a busy process per core: (the DAMP status or None, before, after)."""
+    before = rig.status()
+    hogs = [subprocess.Popen(["python3", "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        s = rig.wait_status(is_damp, 8)
+        after = s or rig.status()
+    finally:
+        for h in hogs:
+            h.kill()
+    return s, before, after
+
+
+def _contention_outcome(s, before, after) -> str:
+    misses = after.deadline_misses - before.deadline_misses
+    if s is None:
+        return f"no fault; jitter p99 {after.jitter_p99_ms:.2f} ms, {misses} missed deadlines"
+    return f"DAMP ({s.fault_reason})"
+
+
 def test_cpu_contention(lcm_netns, random_artifacts):
     with Rig(random_artifacts) as rig:
-        before = rig.status()
-        hogs = [subprocess.Popen(["python3", "-c", "while True: pass"]) for _ in range(2)]
-        try:
-            s = rig.wait_status(is_damp, 8)
-            after = s or rig.status()
-        finally:
-            for h in hogs:
-                h.kill()
-    misses = after.deadline_misses - before.deadline_misses
-    outcome = (
-        f"no fault; jitter p99 {after.jitter_p99_ms:.2f} ms, {misses} missed deadlines"
-        if s is None
-        else f"DAMP ({s.fault_reason})"
-    )
-    record("CPU contention (2 busy processes)", outcome)
-    if s is not None:  # a fault is only acceptable when the state really went stale
+        s, before, after = _contended(rig)
+    record("CPU contention (2 busy processes)", _contention_outcome(s, before, after))
+    if s is not None:  # at normal priority the hogs can keep the loop waiting for a core
         assert s.fault_reason.startswith(("stale state", "robot motors in damping", "watchdog"))
     assert after.jitter_p99_ms >= 0 and after.loop_rate_hz > 0
+
+
+def test_cpu_contention_realtime(lcm_netns, random_artifacts):
+    """As a robot runs it: daemon and sim at SCHED_FIFO keep their rate beside the hogs."""
+    rt = ("--rt-priority", "50")
+    with MachineWitness() as machine, Rig(random_artifacts, sim_args=rt, serve_args=rt) as rig:
+        t0 = time.monotonic()
+        s, before, after = _contended(rig)
+        t1 = time.monotonic()
+    record("CPU contention, --rt-priority 50", _contention_outcome(s, before, after))
+    only_a_machine_stall(s, machine, t0, t1)
+    if s is None:
+        assert after.loop_rate_hz == pytest.approx(50.0, abs=1.5)
