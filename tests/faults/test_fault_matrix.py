@@ -244,10 +244,14 @@ def _contended(rig: Rig) -> tuple[T.status_t | None, T.status_t, T.status_t]:
     hogs = [subprocess.Popen(["python3", "-c", "while True: pass"]) for _ in range(2)]
     try:
         s = rig.wait_status(is_damp, 8)
-        after = s or rig.status()
     finally:
         for h in hogs:
             h.kill()
+    # read after the hogs are gone: this observer runs at normal priority and can be starved
+    # beside real-time daemon and sim; a fault is latched, so it is still there to see
+    after = rig.status()
+    if s is None and is_damp(after):
+        s = after
     return s, before, after
 
 
