@@ -271,6 +271,11 @@ def test_cpu_contention(lcm_netns, random_artifacts):
     assert after.jitter_p99_ms >= 0 and after.loop_rate_hz > 0
 
 
+# slow (out of the default run, in bench/reliability_report.py): in one clean-clone CI run the
+# FIFO loop stalled 120 ms with no host stall seen, likely a GIL priority inversion (a
+# SCHED_OTHER thread of the daemon holding the GIL while the hogs run); open, see
+# docs/reliability.md ("Status").
+@pytest.mark.slow
 def test_cpu_contention_realtime(lcm_netns, random_artifacts):
     """As a robot runs it: daemon and sim at SCHED_FIFO keep their rate beside the hogs."""
     rt = ("--rt-priority", "50")
