@@ -14,7 +14,7 @@ from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess
 from rgd.daemon.ticklog import load_ticks
 from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts
-from rgd.machine_probe import FAULT_STALL_MS, MachineWitness, overlapping
+from rgd.machine_probe import FAULT_STALL_MS, MachineWitness
 from rgd.protocol import DEFAULT_LCM_URL
 
 PROMPTS = (
@@ -79,19 +79,23 @@ def run_soak(cfg: SoakConfig, echo=print) -> dict:
         extra = ("--rt-priority", str(cfg.rt_priority))
     with MachineWitness() as machine:
         rep = _soak(cfg, sim_args, extra, echo)
-    return {**rep, **_attribute(rep.pop("_fault_mono"), rep.pop("_late_ticks"), machine.result)}
+    return {**rep, **_attribute(rep.pop("_fault_mono"), rep.pop("_late_ticks"), machine)}
 
 
-def _attribute(fault_mono: list[float], late_ticks: list, witness: dict | None) -> dict:
+def _attribute(fault_mono: list[float], late_ticks: list, machine: MachineWitness) -> dict:
     """Which faults and late wake-ups of the loop came with a stall of the independent probe
     (the machine's, not ours)."""
+    witness = machine.result
     if witness is None:
         return {"machine": None, "faults_with_machine_stall": None,
                 "late_wakeups_with_machine_stall": None}  # fmt: skip
     gaps = witness["gaps"]
-    hit = [bool(overlapping(gaps, t, 1.0, 0.2, FAULT_STALL_MS / 1e3)) for t in fault_mono]
+    hit = [bool(machine.stalls_near(t)) for t in fault_mono]
     # a wake-up L late is the machine's if a probe lost at least L/2 in that interval
-    late_hit = sum(bool(overlapping(gaps, t - lt, 0.05, lt, lt / 2)) for t, lt in late_ticks)
+    late_hit = sum(
+        bool(machine.stalls_near(t - lt, before_s=0.05, after_s=lt, min_ms=lt * 1e3 / 2))
+        for t, lt in late_ticks
+    )
     worst = sorted(gaps, key=lambda g: -g[1])[:10]
     return {
         "machine": {
