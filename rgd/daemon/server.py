@@ -138,6 +138,10 @@ class Daemon:
 
     def __init__(self, cfg: ServeConfig):
         self.cfg = cfg
+        # before any thread exists: threads inherit the policy of the thread that starts
+        # them, and a SCHED_OTHER thread holding the GIL would stall a SCHED_FIFO loop
+        # whenever other processes had its core (priority inversion)
+        self.rt_notes = realtime_hygiene(cfg)
         self.stop_requested = False
         self.exit_reason = ""
         self.art = None
@@ -221,7 +225,7 @@ class Daemon:
     # ------------------------------------------------------------------ start / stop
     def start(self) -> None:
         cfg = self.cfg
-        for note in realtime_hygiene(cfg):
+        for note in self.rt_notes:
             log(note)
         if cfg.sim:
             self._start_sim()

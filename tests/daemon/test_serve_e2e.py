@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import shutil
 import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -243,3 +246,45 @@ def test_status_fields(lcm_netns, random_artifacts):
     ticks = np.load(d.log_dir / "ticks.npz")
     assert ticks["ticks"].shape[1] == len(ticks["fields"])
     assert wait_for(lambda: True, 0.1)
+
+
+def _threads(pid: int) -> dict[int, tuple[str, int]]:
+    """tid -> (comm, scheduling policy) from /proc (policy 0 SCHED_OTHER, 1 SCHED_FIFO)."""
+    out = {}
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        with contextlib.suppress(OSError):
+            stat = (task / "stat").read_text()
+            fields = stat[stat.rindex(")") + 2 :].split()
+            out[int(task.name)] = (stat[stat.index("(") + 1 : stat.rindex(")")], int(fields[38]))
+    return out
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        with contextlib.suppress(OSError):
+            kids += [int(k) for k in (task / "children").read_text().split()]
+    return kids
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_realtime_daemon_has_no_normal_priority_thread(lcm_netns, random_artifacts):
+    """With --rt-priority every thread of the daemon is SCHED_FIFO (log writer, console,
+    LCM receive, queue feeders): a SCHED_OTHER thread holding the GIL would stall the loop
+    whenever other processes took its core. The generator worker is SCHED_OTHER."""
+    if os.geteuid() != 0:
+        pytest.skip("SCHED_FIFO needs root or CAP_SYS_NICE")
+    rt = ("--rt-priority", "50")
+    with DaemonProcess(random_artifacts, lcm_netns, extra=rt, sim_args=GANTRY) as d:
+        d.wait_state("IDLE", timeout=90)
+        evs = wait_prompt_end(d.client, d.client.send_prompt("walk forward", 1.0), 30)
+        assert kinds(evs)[-1] == "finished"
+        threads = _threads(d.proc.pid)
+        kids = {k: _threads(k) for k in _children(d.proc.pid)}
+        assert d.stop() == 0
+    assert len(threads) >= 4, threads  # main, LCM receive, log writer, console at least
+    normal = {t: c for t, (c, pol) in threads.items() if pol != 1}
+    assert not normal, f"SCHED_OTHER threads in a real-time daemon: {normal}"
+    policies = {k: {pol for _, pol in ts.values()} for k, ts in kids.items()}
+    assert {0} in policies.values(), f"no SCHED_OTHER child (generator worker): {policies}"
+    assert {1} in policies.values(), f"sim child not real-time: {policies}"
