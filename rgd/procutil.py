@@ -37,3 +37,13 @@ def set_normal_scheduling() -> None:
     with contextlib.suppress(OSError, AttributeError):
         if os.sched_getscheduler(0) != os.SCHED_OTHER:
             os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def set_idle_scheduling() -> str:
+    """SCHED_IDLE for the calling process: any normal or real-time task that wakes preempts
+    it at once, so a worker at this class cannot delay the control loop by a time slice."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        return "SCHED_IDLE"
+    except (OSError, AttributeError) as e:
+        return f"SCHED_IDLE not available ({e})"

@@ -67,6 +67,9 @@ def latency_cmd(
     plot: Annotated[str | None, typer.Option(help="Write histograms to this PNG.")] = None,
     artifacts: ArtOpt = "artifacts/default",
     student_iters: Annotated[int, typer.Option(help="Student calls per DDIM setting.")] = 2000,
+    student_cold_iters: Annotated[
+        int, typer.Option(help="Student calls one control period apart (caches gone cold).")
+    ] = 250,
     log_dir: Annotated[str | None, typer.Option(help="Keep the session here.")] = None,
     gantry: GantryOpt = None,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
@@ -87,6 +90,7 @@ def latency_cmd(
         artifacts=artifacts,
         duration_s=duration,
         student_iters=student_iters,
+        student_cold_iters=student_cold_iters,
         gantry=gantry,
         lcm_url=lcm_url,
         log_dir=log_dir or tmp.name,

@@ -110,12 +110,25 @@ class ServeConfig(RgdConfig):
         0.5, ge=0.0, le=10.0, description="Listen for another controller before starting [s]."
     )
     cpu: int | None = Field(None, ge=0, description="Pin the control loop to this CPU.")
+    generator_sched: Literal["idle", "normal"] = Field(
+        "idle",
+        description="Scheduling of the generator process, which must never take CPU from the "
+        "control loop or the robot: idle (SCHED_IDLE, it runs only on CPU time nothing else "
+        "wants) or normal (SCHED_OTHER at --generator-nice, for a machine so busy that an "
+        "idle-class generator would starve).",
+    )
     generator_nice: int = Field(
         10,
         ge=0,
         le=19,
-        description="Nice increment of the generator process: it must never take CPU from "
-        "the control loop or the robot.",
+        description="Nice increment of the generator process with --generator-sched normal.",
+    )
+    first_token_timeout_s: float = Field(
+        10.0,
+        gt=0.0,
+        le=600.0,
+        description="Drop (event preempted, with the reason) a prompt the generator has given "
+        "no token for in this long [s]: an idle-class generator on a saturated machine.",
     )
     rt_priority: int | None = Field(
         None, ge=1, le=99, description="SCHED_FIFO priority for the loop (where permitted)."

@@ -40,15 +40,18 @@ def _worker_main(
     nice: int,
     pipeline: str = "latent",
     retarget: str = "fast",
+    sched: str = "idle",
 ) -> None:
-    from rgd.procutil import die_with_parent, set_normal_scheduling
+    from rgd.procutil import die_with_parent, set_idle_scheduling, set_normal_scheduling
 
     die_with_parent()
     set_normal_scheduling()
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
-    with contextlib.suppress(OSError):
-        os.nice(nice)  # never take CPU from the control loop or the robot
+    # never take CPU from the control loop or the robot
+    if sched != "idle" or set_idle_scheduling() != "SCHED_IDLE":
+        with contextlib.suppress(OSError):
+            os.nice(nice)
     import torch
 
     torch.set_num_threads(1)
@@ -154,6 +157,7 @@ class GeneratorWorker:
         nice: int = 10,
         pipeline: str = "latent",
         retarget: str = "fast",
+        sched: str = "idle",
     ):
         """Starts the process; it loads the artifact, runs the idle prompt through the
         pipeline once (reported as "ready" with its rows) and then serves requests."""
@@ -162,7 +166,7 @@ class GeneratorWorker:
         self.out_q: mp.Queue = ctx.Queue()
         self.proc = ctx.Process(
             target=_worker_main,
-            args=(artifacts, idle, self.req_q, self.out_q, nice, pipeline, retarget),
+            args=(artifacts, idle, self.req_q, self.out_q, nice, pipeline, retarget, sched),
             name="rgd-generator",
             daemon=True,
         )

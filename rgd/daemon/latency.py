@@ -38,6 +38,11 @@ class LatencyConfig(RgdConfig):
         20.0, ge=4.0, le=3600.0, description="Measuring time with the daemon, half idle [s]."
     )
     student_iters: int = Field(2000, ge=50, description="Student calls per DDIM setting.")
+    student_cold_iters: int = Field(
+        250,
+        ge=10,
+        description="Student calls one control period apart (caches and CPU gone cold).",
+    )
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (UDP multicast).")
     log_dir: str | None = Field(None, description="Keep the session here.")
     gantry: bool | None = Field(
@@ -56,34 +61,45 @@ def pct(a, qs=(50, 99)) -> dict:
     return out
 
 
-def bench_student(artifacts: str, iters: int) -> dict[int, dict]:
+def bench_student(artifacts: str, iters: int, cold_iters: int = 250) -> dict:
+    """Per DDIM step count, calls back to back (``1`` .. ``10``); and ``"cold"``: the
+    default step count once per control period, sleeping between calls as the loop does,
+    which shows what caches and CPU idle states cost on this machine."""
     import torch
 
     from policies.artifact import load_artifact
 
     torch.set_num_threads(1)
-    st = load_artifact(artifacts).student
+    art = load_artifact(artifacts)
+    st = art.student
     rng = np.random.default_rng(0)
-    h = rng.normal(0, 0.3, 750).astype(np.float32)
-    z = rng.normal(0, 1, 64).astype(np.float32)
-    n = np.zeros(23, np.float32)
-    out = {}
-    for steps in (1, 2, 5, 10):
-        for _ in range(20):
-            st.act_steps(h, z, n, steps)
-        ts = np.empty(iters)
-        for i in range(iters):
+    h = rng.normal(0, 0.3, st.history_dim).astype(np.float32)
+    z = rng.normal(0, 1, st.cond_dim).astype(np.float32)
+    n = np.zeros(st.action_dim, np.float32)
+
+    def timed(steps: int, count: int, pause: float = 0.0) -> dict:
+        ts = np.empty(count)
+        for i in range(count):
+            if pause:
+                time.sleep(pause)
             t0 = time.perf_counter()
             st.act_steps(h, z, n, steps)
             ts[i] = time.perf_counter() - t0
-        out[steps] = pct(ts * 1e3)
+        return pct(ts * 1e3)
+
+    out: dict = {}
+    for steps in (1, 2, 5, 10):
+        timed(steps, 20)
+        out[steps] = timed(steps, iters)
+    out["cold"] = timed(st.ddim_steps, cold_iters, 1.0 / art.manifest.control_hz)
     return out
 
 
 def run_latency(cfg: LatencyConfig, echo=print) -> dict:
     artifacts, gantry = resolve_tool_artifacts(cfg.artifacts, cfg.gantry, echo)
     echo("student inference (1 thread) ...")
-    student = bench_student(artifacts, cfg.student_iters)
+    student = bench_student(artifacts, cfg.student_iters, cfg.student_cold_iters)
+    cold = student.pop("cold")
     from policies.artifact import load_artifact
 
     default_steps = int(load_artifact(artifacts).manifest.ddim_steps)
@@ -110,7 +126,7 @@ def run_latency(cfg: LatencyConfig, echo=print) -> dict:
         log_dir = str(d.log_dir)
     del t_idle0
     rep = _report(cfg, student, default_steps, ticks, serve, sim, session, prompts, log_dir)
-    return {**rep, "artifacts": artifacts, "gantry": gantry}
+    return {**rep, "student_cold_ms": cold, "artifacts": artifacts, "gantry": gantry}
 
 
 def _report(cfg, student, default_steps, ticks, serve, sim, session, prompts, log_dir) -> dict:
@@ -160,20 +176,24 @@ def _machine() -> str:
 
 
 def format_table(r: dict) -> str:
-    def row(name, d, unit="ms"):
+    def row(name, d):
         if not d or not d.get("n"):
-            return f"| {name:44s} | {'-':>8s} | {'-':>8s} | {'-':>8s} |"
-        return f"| {name:44s} | {d['p50']:8.3f} | {d['p99']:8.3f} | {d['max']:8.3f} |"
+            return f"| {name:44s} | {'-':>8s} | {'-':>8s} | {'-':>8s} | {0:>6d} |"
+        return (
+            f"| {name:44s} | {d['p50']:8.3f} | {d['p99']:8.3f} | {d['max']:8.3f} | {d['n']:>6d} |"
+        )
 
     lines = [
         f"rgd latency on {r['machine']} (ms), artifacts {r['artifacts']}"
         + (" (robot on the gantry)" if r["gantry"] else ""),
-        f"| {'measurement':44s} | {'p50':>8s} | {'p99':>8s} | {'max':>8s} |",
-        f"|{'-' * 46}|{'-' * 10}|{'-' * 10}|{'-' * 10}|",
+        f"| {'measurement':44s} | {'p50':>8s} | {'p99':>8s} | {'max':>8s} | {'n':>6s} |",
+        f"|{'-' * 46}|{'-' * 10}|{'-' * 10}|{'-' * 10}|{'-' * 8}|",
     ]
     for k, v in r["student_ms"].items():
         mark = " (default)" if int(k) == r["student_default_steps"] else ""
         lines.append(row(f"student inference, DDIM {k} steps{mark}", v))
+    if r.get("student_cold_ms"):
+        lines.append(row("student inference, once per period (cold)", r["student_cold_ms"]))
     lines += [
         row("LCM one-way (lowstate publish -> daemon)", r["lcm_one_way_ms"]),
         row("loop period jitter, idle", r["loop_jitter_ms"]["idle"]),

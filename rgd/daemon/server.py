@@ -237,7 +237,7 @@ class Daemon:
             "__idle__", cfg.idle_prompt, cfg.idle_duration_s, cfg.seed, time.monotonic()
         )
         self.worker = GeneratorWorker(
-            cfg.artifacts, idle, cfg.generator_nice, cfg.pipeline, cfg.retarget
+            cfg.artifacts, idle, cfg.generator_nice, cfg.pipeline, cfg.retarget, cfg.generator_sched
         )
         self.ctrl = Controller(
             self.art.student, self.spec, cfg, self.link, self, link_fault=self._link_fault
@@ -370,6 +370,20 @@ class Daemon:
             self._admit(rx, data, now)
         for kind, rid, info in self.worker.poll():
             self._worker_result(kind, rid, info, now)
+        self._expire_prompts(now)
+
+    def _expire_prompts(self, now: float) -> None:
+        """A prompt still without its first token after ``first_token_timeout_s`` ends with
+        the reason, instead of waiting forever on a generator that gets no CPU."""
+        limit = self.cfg.first_token_timeout_s
+        for pid, p in list(self.prompts.items()):
+            m = self.ctrl.pending.get(pid)
+            if now - p.rx_time > limit and (m is None or len(m.tokens) == 0):
+                sched = self.cfg.generator_sched
+                hint = " (--generator-sched normal gives it a CPU share)" if sched == "idle" else ""
+                self.ctrl.abandon(
+                    p, f"no latent token after {limit:g} s: generator starved{hint}", now
+                )
 
     def _control(self, msg, now: float) -> None:
         ctrl = self.ctrl

@@ -249,7 +249,7 @@ def test_status_fields(lcm_netns, random_artifacts):
 
 
 def _threads(pid: int) -> dict[int, tuple[str, int]]:
-    """tid -> (comm, scheduling policy) from /proc (policy 0 SCHED_OTHER, 1 SCHED_FIFO)."""
+    """tid -> (comm, scheduling policy) from /proc (0 SCHED_OTHER, 1 SCHED_FIFO, 5 SCHED_IDLE)."""
     out = {}
     for task in Path(f"/proc/{pid}/task").iterdir():
         with contextlib.suppress(OSError):
@@ -271,7 +271,8 @@ def _children(pid: int) -> list[int]:
 def test_realtime_daemon_has_no_normal_priority_thread(lcm_netns, random_artifacts):
     """With --rt-priority every thread of the daemon is SCHED_FIFO (log writer, console,
     LCM receive, queue feeders): a SCHED_OTHER thread holding the GIL would stall the loop
-    whenever other processes took its core. The generator worker is SCHED_OTHER."""
+    whenever other processes took its core. The generator worker is SCHED_IDLE: it must not
+    inherit the loop's priority, and no waking task waits for it."""
     if os.geteuid() != 0:
         pytest.skip("SCHED_FIFO needs root or CAP_SYS_NICE")
     rt = ("--rt-priority", "50")
@@ -286,5 +287,20 @@ def test_realtime_daemon_has_no_normal_priority_thread(lcm_netns, random_artifac
     normal = {t: c for t, (c, pol) in threads.items() if pol != 1}
     assert not normal, f"SCHED_OTHER threads in a real-time daemon: {normal}"
     policies = {k: {pol for _, pol in ts.values()} for k, ts in kids.items()}
-    assert {0} in policies.values(), f"no SCHED_OTHER child (generator worker): {policies}"
+    assert {5} in policies.values(), f"no SCHED_IDLE child (generator worker): {policies}"
     assert {1} in policies.values(), f"sim child not real-time: {policies}"
+
+
+def test_prompt_without_first_token_in_time_ends_with_reason(lcm_netns, random_artifacts):
+    """A generator that gives no token in time (here: a 1 ms limit) ends the prompt with the
+    reason; the late tokens are ignored and the robot stays idle."""
+    extra = ("--first-token-timeout", "0.001")
+    with DaemonProcess(random_artifacts, lcm_netns, extra=extra, sim_args=GANTRY) as d:
+        d.wait_state("IDLE", timeout=90)
+        evs = wait_prompt_end(d.client, d.client.send_prompt("walk forward", 1.0), 10)
+        assert kinds(evs) == ["accepted", "preempted"], kinds(evs)
+        assert "no latent token after 0.001 s: generator starved" in evs[-1].reason
+        d.client.spin(1.0)  # its tokens arrive meanwhile and must not start a motion
+        s = d.client.status()
+        assert s.state_name == "IDLE" and not s.prompt_id
+        assert d.stop() == 0

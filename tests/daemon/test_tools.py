@@ -68,7 +68,8 @@ def test_demo_on_a_fresh_checkout_writes_a_playable_mp4(lcm_netns, tmp_path):
 def test_latency_writes_the_acceptance_fields(lcm_netns, random_artifacts, tmp_path):
     out = tmp_path / "out.json"
     r = subprocess.run(
-        [*rgd_exe(), "latency", "--duration", "4", "--student-iters", "50", "--artifacts",
+        [*rgd_exe(), "latency", "--duration", "4", "--student-iters", "50",
+         "--student-cold-iters", "10", "--artifacts",
          random_artifacts, "--json", str(out), "--lcm-url", lcm_netns],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
@@ -78,4 +79,6 @@ def test_latency_writes_the_acceptance_fields(lcm_netns, random_artifacts, tmp_p
               "prompt_to_first_action_ms", "state_to_applied_ms_p50"):  # fmt: skip
         assert res[k] is not None, k
     assert res["gantry"] is True and res["student_p99_ms"] > 0
+    assert res["student_cold_ms"]["n"] == 10 and res["student_cold_ms"]["p50"] > 0
+    assert "once per period (cold)" in r.stdout
     assert 17.0 <= res["state_to_applied_ms_p50"] <= 60.0
