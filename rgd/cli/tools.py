@@ -19,6 +19,9 @@ ArtOpt = Annotated[
         "announced)."
     ),
 ]
+RtOpt = Annotated[
+    int | None, typer.Option(help="SCHED_FIFO priority for the daemon loop and the sim.")
+]
 GantryOpt = Annotated[
     bool | None,
     typer.Option(
@@ -73,6 +76,7 @@ def latency_cmd(
     log_dir: Annotated[str | None, typer.Option(help="Keep the session here.")] = None,
     gantry: GantryOpt = None,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
+    rt_priority: RtOpt = None,
 ) -> None:
     """Measure student inference, LCM latency, loop jitter, prompt -> action, state -> applied."""
     import tempfile
@@ -92,6 +96,7 @@ def latency_cmd(
         student_iters=student_iters,
         student_cold_iters=student_cold_iters,
         gantry=gantry,
+        rt_priority=rt_priority,
         lcm_url=lcm_url,
         log_dir=log_dir or tmp.name,
     )
@@ -144,9 +149,7 @@ def soak_cmd(
     gantry: GantryOpt = None,
     log_dir: Annotated[str | None, typer.Option(help="Keep the session here.")] = None,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
-    rt_priority: Annotated[
-        int | None, typer.Option(help="SCHED_FIFO priority for the daemon loop and the sim.")
-    ] = None,
+    rt_priority: RtOpt = None,
 ) -> None:
     """Run sim + daemon with prompts for a while; report memory, misses, jitter, faults."""
     from rgd.daemon.soak import SoakConfig, run_soak

@@ -11,7 +11,7 @@ from rgd.config import RgdConfig
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log, render_video, summarize
-from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts
+from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts, stack_args
 from rgd.protocol import DEFAULT_LCM_URL
 
 FALL_HEIGHT_M = 0.45
@@ -41,8 +41,7 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
     out_path = Path(cfg.out)
     log_dir = cfg.log_dir or str(out_path.with_name(out_path.stem + "_session"))
     artifacts, gantry = resolve_tool_artifacts(cfg.artifacts, cfg.gantry, echo)
-    sim_args = ("--gantry",) if gantry else ()
-    with DaemonProcess(artifacts, cfg.lcm_url, log_dir, sim_args=sim_args) as d:
+    with DaemonProcess(artifacts, cfg.lcm_url, log_dir, **stack_args(gantry)) as d:
         echo("starting rgd sim + rgd serve ...")
         d.wait_state("IDLE", timeout=cfg.timeout_s)
         echo(f"robot idle after {time.monotonic() - t0:.1f} s; prompt: {cfg.prompt!r}")

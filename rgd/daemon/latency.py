@@ -19,7 +19,7 @@ from rgd.config import RgdConfig
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log, state_to_applied_ms
 from rgd.daemon.ticklog import load_ticks
-from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts
+from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts, stack_args
 from rgd.protocol import DEFAULT_LCM_URL, LOWSTATE
 
 PROMPTS = (
@@ -48,6 +48,9 @@ class LatencyConfig(RgdConfig):
     gantry: bool | None = Field(
         None,
         description="Hang the robot on the sim's gantry (default: iff the student is untrained).",
+    )
+    rt_priority: int | None = Field(
+        None, ge=1, le=99, description="SCHED_FIFO priority for the daemon loop and the sim."
     )
 
 
@@ -105,8 +108,8 @@ def run_latency(cfg: LatencyConfig, echo=print) -> dict:
     default_steps = int(load_artifact(artifacts).manifest.ddim_steps)
     echo("starting rgd serve --sim ...")
     prompts = []
-    sim_args = ("--gantry",) if gantry else ()
-    with DaemonProcess(artifacts, cfg.lcm_url, cfg.log_dir, sim_args=sim_args) as d:
+    stack = stack_args(gantry, cfg.rt_priority)
+    with DaemonProcess(artifacts, cfg.lcm_url, cfg.log_dir, **stack) as d:
         d.wait_state("IDLE", timeout=120.0)
         t_idle0 = time.monotonic()
         echo(f"idle phase {cfg.duration_s / 2:.0f} s ...")
@@ -126,7 +129,8 @@ def run_latency(cfg: LatencyConfig, echo=print) -> dict:
         log_dir = str(d.log_dir)
     del t_idle0
     rep = _report(cfg, student, default_steps, ticks, serve, sim, session, prompts, log_dir)
-    return {**rep, "student_cold_ms": cold, "artifacts": artifacts, "gantry": gantry}
+    extra = {"student_cold_ms": cold, "artifacts": artifacts, "gantry": gantry}
+    return {**rep, **extra, "rt_priority": cfg.rt_priority}
 
 
 def _report(cfg, student, default_steps, ticks, serve, sim, session, prompts, log_dir) -> dict:
@@ -185,7 +189,8 @@ def format_table(r: dict) -> str:
 
     lines = [
         f"rgd latency on {r['machine']} (ms), artifacts {r['artifacts']}"
-        + (" (robot on the gantry)" if r["gantry"] else ""),
+        + (" (robot on the gantry)" if r["gantry"] else "")
+        + (f", SCHED_FIFO {r['rt_priority']}" if r.get("rt_priority") else ""),
         f"| {'measurement':44s} | {'p50':>8s} | {'p99':>8s} | {'max':>8s} | {'n':>6s} |",
         f"|{'-' * 46}|{'-' * 10}|{'-' * 10}|{'-' * 10}|{'-' * 8}|",
     ]

@@ -13,7 +13,7 @@ from rgd.config import RgdConfig
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess
 from rgd.daemon.ticklog import load_ticks
-from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts
+from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts, stack_args
 from rgd.machine_probe import FAULT_STALL_MS, MachineWitness
 from rgd.protocol import DEFAULT_LCM_URL
 
@@ -72,13 +72,8 @@ def descendants(pid: int) -> list[int]:
 def run_soak(cfg: SoakConfig, echo=print) -> dict:
     artifacts, gantry = resolve_tool_artifacts(cfg.artifacts, cfg.gantry, echo)
     cfg = cfg.model_copy(update={"artifacts": artifacts, "gantry": gantry})
-    sim_args: tuple[str, ...] = ("--gantry",) if gantry else ()
-    extra: tuple[str, ...] = ()
-    if cfg.rt_priority is not None:
-        sim_args += (f"--rt-priority={cfg.rt_priority}",)
-        extra = ("--rt-priority", str(cfg.rt_priority))
     with MachineWitness() as machine:
-        rep = _soak(cfg, sim_args, extra, echo)
+        rep = _soak(cfg, stack_args(gantry, cfg.rt_priority), echo)
     return {**rep, **_attribute(rep.pop("_fault_mono"), rep.pop("_late_ticks"), machine)}
 
 
@@ -111,16 +106,14 @@ def _attribute(fault_mono: list[float], late_ticks: list, machine: MachineWitnes
     }
 
 
-def _soak(cfg: SoakConfig, sim_args: tuple[str, ...], extra: tuple[str, ...], echo) -> dict:
+def _soak(cfg: SoakConfig, stack: dict[str, tuple[str, ...]], echo) -> dict:
     samples: list[tuple[float, float, float]] = []  # (t, daemon+worker MiB, total MiB)
     sent: list[str] = []
     faults: list[str] = []
     fault_at: list[float] = []
     fault_mono: list[float] = []
     resets = 0
-    with DaemonProcess(
-        cfg.artifacts, cfg.lcm_url, cfg.log_dir, sim_args=sim_args, extra=extra
-    ) as d:
+    with DaemonProcess(cfg.artifacts, cfg.lcm_url, cfg.log_dir, **stack) as d:
         d.wait_state("IDLE", timeout=120.0)
         c = d.client
         t0 = time.monotonic()

@@ -54,3 +54,14 @@ def _placeholder(echo: Callable[[str], object]) -> str:
         export_random(PLACEHOLDER_ARTIFACTS)
         echo(f"wrote {PLACEHOLDER_ARTIFACTS} (rgd export --random --out {PLACEHOLDER_ARTIFACTS})")
     return PLACEHOLDER_ARTIFACTS
+
+
+def stack_args(gantry: bool, rt_priority: int | None = None) -> dict[str, tuple[str, ...]]:
+    """``DaemonProcess`` keyword arguments for a stack tool's sim and daemon: the gantry, and
+    SCHED_FIFO for both loops as a robot runs them."""
+    sim: tuple[str, ...] = ("--gantry",) if gantry else ()
+    serve: tuple[str, ...] = ()
+    if rt_priority is not None:
+        sim += (f"--rt-priority={rt_priority}",)
+        serve = ("--rt-priority", str(rt_priority))
+    return {"sim_args": sim, "extra": serve}
