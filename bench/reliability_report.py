@@ -62,7 +62,8 @@ def _stall_lines(soak: dict) -> list[str]:
         "",
         f"Machine (independent probe): {soak.get('machine')}.",
         "",
-        f"Loop wake-ups more than 10 ms late: {late}, of which {late_m} during a machine stall.",
+        f"Loop wake-ups later than half a period (missed deadlines): {late}, of which {late_m} "
+        "during a machine stall.",
         "",
     ]
     hits = soak.get("faults_with_machine_stall") or [None] * len(soak["faults"])

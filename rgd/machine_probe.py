@@ -24,6 +24,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 from rgd.procutil import die_with_parent, set_fifo
@@ -96,6 +97,18 @@ class MachineWitness:
         if not self.result:
             return []
         return overlapping(self.result["gaps"], t, before_s, after_s, min_ms / 1e3)
+
+    def explains_late_wakeup(self, t_wake: float, late_s: float) -> bool:
+        """A loop wake-up at ``t_wake``, ``late_s`` late, is the machine's if a probe lost at
+        least half that lateness in the same interval."""
+        return bool(self.stalls_near(t_wake - late_s, 0.05, late_s, late_s * 1e3 / 2))
+
+    def late_wakeups(self, t: Sequence[float], late: Sequence[float], tolerance_s: float) -> dict:
+        """Wake-ups later than ``tolerance_s`` (missed deadlines) and how many of them the
+        probes explain (``None`` when no probe reported)."""
+        hits = [(float(a), float(b)) for a, b in zip(t, late, strict=True) if b > tolerance_s]
+        n = sum(self.explains_late_wakeup(a, b) for a, b in hits) if self.result else None
+        return {"late_wakeups": len(hits), "late_wakeups_with_machine_stall": n}
 
 
 def merge(paths: list[Path]) -> dict | None:

@@ -18,8 +18,9 @@ from pydantic import Field
 from rgd.config import RgdConfig
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log, state_to_applied_ms
-from rgd.daemon.ticklog import load_ticks
+from rgd.daemon.ticklog import load_ticks, miss_tolerance_s
 from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts, stack_args
+from rgd.machine_probe import MachineWitness
 from rgd.protocol import DEFAULT_LCM_URL, LOWSTATE
 
 PROMPTS = (
@@ -109,7 +110,10 @@ def run_latency(cfg: LatencyConfig, echo=print) -> dict:
     echo("starting rgd serve --sim ...")
     prompts = []
     stack = stack_args(gantry, cfg.rt_priority)
-    with DaemonProcess(artifacts, cfg.lcm_url, cfg.log_dir, **stack) as d:
+    with (
+        MachineWitness() as machine,
+        DaemonProcess(artifacts, cfg.lcm_url, cfg.log_dir, **stack) as d,
+    ):
         d.wait_state("IDLE", timeout=120.0)
         t_idle0 = time.monotonic()
         echo(f"idle phase {cfg.duration_s / 2:.0f} s ...")
@@ -129,7 +133,8 @@ def run_latency(cfg: LatencyConfig, echo=print) -> dict:
         log_dir = str(d.log_dir)
     del t_idle0
     rep = _report(cfg, student, default_steps, ticks, serve, sim, session, prompts, log_dir)
-    extra = {"student_cold_ms": cold, "artifacts": artifacts, "gantry": gantry}
+    late = machine.late_wakeups(ticks["t"], ticks["late"], miss_tolerance_s(ticks))
+    extra = {"student_cold_ms": cold, "artifacts": artifacts, "gantry": gantry, **late}
     return {**rep, **extra, "rt_priority": cfg.rt_priority}
 
 
@@ -208,9 +213,17 @@ def format_table(r: dict) -> str:
         row("prompt -> first action", r["prompt_to_first_action"]),
         row("prompt -> full latent", r["prompt_to_full_latent"]),
         row("lowstate -> command applied (incl. latency)", r["state_to_applied"]),
-        f"missed deadlines: {r['missed_deadlines']}; prompts: {r['prompts']}",
+        f"missed deadlines: {r['missed_deadlines']}{_explained(r)}; prompts: {r['prompts']}",
     ]
     return "\n".join(lines)
+
+
+def _explained(r: dict) -> str:
+    n, m = r.get("late_wakeups"), r.get("late_wakeups_with_machine_stall")
+    if not n:
+        return ""
+    seen = "no probe reported" if m is None else f"{m} with a host stall seen by the probes"
+    return f" ({n} late wake-ups, {seen})"
 
 
 def plot_latency(r: dict, session_dir: str, out: str | Path) -> Path:

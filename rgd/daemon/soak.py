@@ -12,7 +12,7 @@ from pydantic import Field
 from rgd.config import RgdConfig
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess
-from rgd.daemon.ticklog import load_ticks
+from rgd.daemon.ticklog import load_ticks, miss_tolerance_s
 from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts, stack_args
 from rgd.machine_probe import FAULT_STALL_MS, MachineWitness
 from rgd.protocol import DEFAULT_LCM_URL
@@ -74,23 +74,17 @@ def run_soak(cfg: SoakConfig, echo=print) -> dict:
     cfg = cfg.model_copy(update={"artifacts": artifacts, "gantry": gantry})
     with MachineWitness() as machine:
         rep = _soak(cfg, stack_args(gantry, cfg.rt_priority), echo)
-    return {**rep, **_attribute(rep.pop("_fault_mono"), rep.pop("_late_ticks"), machine)}
+    return {**rep, **_attribute(rep.pop("_fault_mono"), rep.pop("_ticks"), machine)}
 
 
-def _attribute(fault_mono: list[float], late_ticks: list, machine: MachineWitness) -> dict:
+def _attribute(fault_mono: list[float], ticks: dict, machine: MachineWitness) -> dict:
     """Which faults and late wake-ups of the loop came with a stall of the independent probe
     (the machine's, not ours)."""
     witness = machine.result
+    late = machine.late_wakeups(ticks["t"], ticks["late"], miss_tolerance_s(ticks))
     if witness is None:
-        return {"machine": None, "faults_with_machine_stall": None,
-                "late_wakeups_with_machine_stall": None}  # fmt: skip
+        return {"machine": None, "faults_with_machine_stall": None, **late}
     gaps = witness["gaps"]
-    hit = [bool(machine.stalls_near(t)) for t in fault_mono]
-    # a wake-up L late is the machine's if a probe lost at least L/2 in that interval
-    late_hit = sum(
-        bool(machine.stalls_near(t - lt, before_s=0.05, after_s=lt, min_ms=lt * 1e3 / 2))
-        for t, lt in late_ticks
-    )
     worst = sorted(gaps, key=lambda g: -g[1])[:10]
     return {
         "machine": {
@@ -100,9 +94,8 @@ def _attribute(fault_mono: list[float], late_ticks: list, machine: MachineWitnes
             f"stalls_over_{FAULT_STALL_MS:g}ms": sum(g[1] * 1e3 >= FAULT_STALL_MS for g in gaps),
             "worst_ms": [round(g[1] * 1e3, 1) for g in worst],
         },
-        "faults_with_machine_stall": hit,
-        "late_wakeups": len(late_ticks),
-        "late_wakeups_with_machine_stall": late_hit,
+        "faults_with_machine_stall": [bool(machine.stalls_near(t)) for t in fault_mono],
+        **late,
     }
 
 
@@ -155,10 +148,8 @@ def _soak(cfg: SoakConfig, stack: dict[str, tuple[str, ...]], echo) -> dict:
         log_dir = str(d.log_dir)
         stalls = {"daemon": serve.get("stalls"), "sim": d.sim_summary().get("stalls")}
     rep = _report(cfg, samples, ticks, serve, status, faults, resets, outcomes, log_dir)
-    late = ticks["late"] > 0.01  # later than half a 50 Hz period: a missed deadline
-    late_ticks = list(zip(ticks["t"][late].tolist(), ticks["late"][late].tolist(), strict=True))
     return {**rep, "fault_times_s": fault_at, "stalls": stalls, "_fault_mono": fault_mono,
-            "_late_ticks": late_ticks}  # fmt: skip
+            "_ticks": {"t": ticks["t"], "late": ticks["late"]}}  # fmt: skip
 
 
 def _outcome(events) -> str:

@@ -74,3 +74,10 @@ def load_ticks(path: str | Path) -> dict[str, np.ndarray]:
         fields = [str(f) for f in z["fields"]]
         ticks = z["ticks"]
     return {f: ticks[:, i] for i, f in enumerate(fields)}
+
+
+def miss_tolerance_s(ticks: dict[str, np.ndarray]) -> float:
+    """The lateness beyond which a wake-up counts as a missed deadline: half the loop's
+    period (``rgd.timing.Pacer``), the period read from the tick times."""
+    t = ticks["t"]
+    return 0.5 * float(np.median(np.diff(t))) if len(t) > 1 else float("inf")

@@ -81,4 +81,5 @@ def test_latency_writes_the_acceptance_fields(lcm_netns, random_artifacts, tmp_p
     assert res["gantry"] is True and res["student_p99_ms"] > 0
     assert res["student_cold_ms"]["n"] == 10 and res["student_cold_ms"]["p50"] > 0
     assert "once per period (cold)" in r.stdout
+    assert res["late_wakeups"] >= 0 and res["late_wakeups_with_machine_stall"] is not None
     assert 17.0 <= res["state_to_applied_ms_p50"] <= 60.0
