@@ -223,7 +223,7 @@ def _explained(r: dict) -> str:
     if not n:
         return ""
     seen = "no probe reported" if m is None else f"{m} with a host stall seen by the probes"
-    return f" ({n} late wake-ups, {seen})"
+    return f" ({n} late wake-up{'s' if n != 1 else ''}, {seen})"
 
 
 def plot_latency(r: dict, session_dir: str, out: str | Path) -> Path:
