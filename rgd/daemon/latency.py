@@ -66,9 +66,9 @@ def pct(a, qs=(50, 99)) -> dict:
 
 
 def bench_student(artifacts: str, iters: int, cold_iters: int = 250) -> dict:
-    """Per DDIM step count, calls back to back (``1`` .. ``10``); and ``"cold"``: the
-    default step count once per control period, sleeping between calls as the loop does,
-    which shows what caches and CPU idle states cost on this machine."""
+    """Per DDIM step count, calls back to back (``1`` .. ``10``); ``"cold"``: the default
+    step count (``"default_steps"``) once per control period, sleeping between calls as the
+    loop does, which shows what caches and CPU idle states cost on this machine."""
     import torch
 
     from policies.artifact import load_artifact
@@ -96,6 +96,7 @@ def bench_student(artifacts: str, iters: int, cold_iters: int = 250) -> dict:
         timed(steps, 20)
         out[steps] = timed(steps, iters)
     out["cold"] = timed(st.ddim_steps, cold_iters, 1.0 / art.manifest.control_hz)
+    out["default_steps"] = int(art.manifest.ddim_steps)
     return out
 
 
@@ -103,10 +104,7 @@ def run_latency(cfg: LatencyConfig, echo=print) -> dict:
     artifacts, gantry = resolve_tool_artifacts(cfg.artifacts, cfg.gantry, echo)
     echo("student inference (1 thread) ...")
     student = bench_student(artifacts, cfg.student_iters, cfg.student_cold_iters)
-    cold = student.pop("cold")
-    from policies.artifact import load_artifact
-
-    default_steps = int(load_artifact(artifacts).manifest.ddim_steps)
+    cold, default_steps = student.pop("cold"), student.pop("default_steps")
     echo("starting rgd serve --sim ...")
     prompts = []
     stack = stack_args(gantry, cfg.rt_priority)
