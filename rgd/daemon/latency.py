@@ -65,10 +65,12 @@ def pct(a, qs=(50, 99)) -> dict:
     return out
 
 
-def bench_student(artifacts: str, iters: int, cold_iters: int = 250) -> dict:
-    """Per DDIM step count, calls back to back (``1`` .. ``10``); ``"cold"``: the default
-    step count (``"default_steps"``) once per control period, sleeping between calls as the
-    loop does, which shows what caches and CPU idle states cost on this machine."""
+def bench_student(
+    artifacts: str, iters: int, cold_iters: int = 250
+) -> tuple[dict[int, dict], dict, int]:
+    """(per DDIM step count, calls back to back; the default step count once per control
+    period, sleeping between calls as the loop does, which shows what caches and CPU idle
+    states cost on this machine; that default step count)."""
     import torch
 
     from policies.artifact import load_artifact
@@ -91,20 +93,20 @@ def bench_student(artifacts: str, iters: int, cold_iters: int = 250) -> dict:
             ts[i] = time.perf_counter() - t0
         return pct(ts * 1e3)
 
-    out: dict = {}
+    out: dict[int, dict] = {}
     for steps in (1, 2, 5, 10):
         timed(steps, 20)
         out[steps] = timed(steps, iters)
-    out["cold"] = timed(st.ddim_steps, cold_iters, 1.0 / art.manifest.control_hz)
-    out["default_steps"] = int(art.manifest.ddim_steps)
-    return out
+    default_steps = int(art.manifest.ddim_steps)
+    return out, timed(default_steps, cold_iters, 1.0 / art.manifest.control_hz), default_steps
 
 
 def run_latency(cfg: LatencyConfig, echo=print) -> dict:
     artifacts, gantry = resolve_tool_artifacts(cfg.artifacts, cfg.gantry, echo)
     echo("student inference (1 thread) ...")
-    student = bench_student(artifacts, cfg.student_iters, cfg.student_cold_iters)
-    cold, default_steps = student.pop("cold"), student.pop("default_steps")
+    student, cold, default_steps = bench_student(
+        artifacts, cfg.student_iters, cfg.student_cold_iters
+    )
     echo("starting rgd serve --sim ...")
     prompts = []
     stack = stack_args(gantry, cfg.rt_priority)
