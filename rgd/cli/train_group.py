@@ -7,6 +7,8 @@ student``, ...). The group is registered on the root app once; if another module
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import typer
 
 from rgd.cli.app import app
@@ -22,3 +24,29 @@ def _train_group() -> typer.Typer:
 
 
 train_app = _train_group()
+
+ExcludeOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--exclude-families",
+        help="Comma-separated motion families left out of training (held-out "
+        "generalization): dropped from the training splits, kept in the test split.",
+    ),
+]
+
+
+def exclude_fields(text: str | None) -> dict:
+    """``--exclude-families a,b`` as config fields (none when the option is not given)."""
+    from train.data.heldout import parse_families
+
+    return {"exclude_families": parse_families(text)} if text is not None else {}
+
+
+def resume_mismatch(saved: dict, fields: dict) -> str | None:
+    """Why a ``--resume`` cannot take ``fields`` that differ from the saved run's config."""
+    diff = [k for k in ("exclude_families",)
+            if k in fields and tuple(fields[k]) != tuple(saved.get(k, ()))]  # fmt: skip
+    if not diff:
+        return None
+    k = diff[0]
+    return f"the run was trained with {k}={list(saved.get(k, ()))}, not {list(fields[k])}"

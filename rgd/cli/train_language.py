@@ -13,7 +13,7 @@ from typing import Annotated, Any
 import typer
 
 from rgd.cli.app import fail
-from rgd.cli.train_group import train_app
+from rgd.cli.train_group import ExcludeOpt, exclude_fields, train_app
 from train.language.config import (
     AllLanguageConfig,
     AutoencoderTrainConfig,
@@ -129,9 +129,9 @@ def report(res: dict) -> None:
     )
 
 
-def _common(data, seed, steps, batch_size, lr, threads, device) -> dict:
+def _common(data, seed, steps, batch_size, lr, threads, device, exclude) -> dict:
     return {"data": data, "seed": seed, "steps": steps, "batch_size": batch_size, "lr": lr,
-            "threads": threads, "device": device}  # fmt: skip
+            "threads": threads, "device": device, **exclude_fields(exclude)}  # fmt: skip
 
 
 @train_app.command("autoencoder")
@@ -139,11 +139,12 @@ def autoencoder_cmd(
     data: DataOpt = None, preset: PresetOpt = None, out: OutOpt = None, resume: ResumeOpt = False,
     seed: SeedOpt = None, steps: StepsOpt = None, batch_size: BatchOpt = None, lr: LrOpt = None,
     threads: ThreadsOpt = None, device: DeviceOpt = None, quiet: QuietOpt = False,
+    exclude_families: ExcludeOpt = None,
 ) -> None:  # fmt: skip
     """Train the causal motion autoencoder (20 fps features -> 5 Hz 64-d latents)."""
     from train.language.autoencoder import run_train_autoencoder
 
-    over = _common(data, seed, steps, batch_size, lr, threads, device)
+    over = _common(data, seed, steps, batch_size, lr, threads, device, exclude_families)
     cfg = build_config(AutoencoderTrainConfig, "train.autoencoder", preset, out, resume, over)
     report(run_with_bar(run_train_autoencoder, cfg, resume, quiet))
 
@@ -156,11 +157,12 @@ def generator_cmd(
     data: DataOpt = None, preset: PresetOpt = None, out: OutOpt = None, resume: ResumeOpt = False,
     seed: SeedOpt = None, steps: StepsOpt = None, batch_size: BatchOpt = None, lr: LrOpt = None,
     threads: ThreadsOpt = None, device: DeviceOpt = None, quiet: QuietOpt = False,
+    exclude_families: ExcludeOpt = None,
 ) -> None:  # fmt: skip
     """Train the masked-autoregressive text->latent generator on a trained AE's latents."""
     from train.language.generator import run_train_generator
 
-    over = _common(data, seed, steps, batch_size, lr, threads, device) | {
+    over = _common(data, seed, steps, batch_size, lr, threads, device, exclude_families) | {
         "autoencoder": autoencoder
     }
     cfg = build_config(GeneratorTrainConfig, "train.generator", preset, out, resume, over)
@@ -172,11 +174,12 @@ def evaluator_cmd(
     data: DataOpt = None, preset: PresetOpt = None, out: OutOpt = None, resume: ResumeOpt = False,
     seed: SeedOpt = None, steps: StepsOpt = None, batch_size: BatchOpt = None, lr: LrOpt = None,
     threads: ThreadsOpt = None, device: DeviceOpt = None, quiet: QuietOpt = False,
+    exclude_families: ExcludeOpt = None,
 ) -> None:  # fmt: skip
     """Train the contrastive text-motion evaluator used by `rgd eval generation`."""
     from train.language.evaluator import run_train_evaluator
 
-    over = _common(data, seed, steps, batch_size, lr, threads, device)
+    over = _common(data, seed, steps, batch_size, lr, threads, device, exclude_families)
     cfg = build_config(EvaluatorTrainConfig, "train.evaluator", preset, out, resume, over)
     report(run_with_bar(run_train_evaluator, cfg, resume, quiet))
 
@@ -195,6 +198,10 @@ def all_language_cmd(
     render: Annotated[int, typer.Option(help=AllLanguageConfig.help("render"))] = 0,
     threads: ThreadsOpt = None,
     quiet: QuietOpt = False,
+    exclude_families: Annotated[str | None, typer.Option(
+        "--exclude-families",
+        help=AllLanguageConfig.help("exclude_families") + " Comma-separated.",
+    )] = None,
 ) -> None:  # fmt: skip
     """Chain autoencoder -> generator -> evaluator -> `eval generation` -> artifact."""
     from pydantic import ValidationError
@@ -208,7 +215,7 @@ def all_language_cmd(
     try:
         cfg = AllLanguageConfig(
             preset=preset, data=data, out=out, seed=seed, replications=replications,
-            render=render, threads=threads or 1,
+            render=render, threads=threads or 1, **exclude_fields(exclude_families),
         )  # fmt: skip
     except ValidationError as e:
         fail(f"invalid options: {e}")

@@ -10,7 +10,7 @@ import typer
 
 from rgd.cli.app import fail
 from rgd.cli.progress import IterationBar, num
-from rgd.cli.train_group import train_app
+from rgd.cli.train_group import ExcludeOpt, exclude_fields, resume_mismatch, train_app
 from train.student.config import StudentTrainConfig
 
 _H = StudentTrainConfig.help
@@ -34,6 +34,9 @@ def _config(preset: str, out: Path | None, resume: bool, fields: dict) -> Studen
         if resume and saved is not None and saved.is_file():
             # the run's own config; only the paths and the iteration count may change
             cfg = StudentTrainConfig.load(saved)
+            why = resume_mismatch(cfg.model_dump(), fields)
+            if why:
+                fail(f"cannot resume {out}: {why}")
             keep = {k: v for k, v in fields.items()
                     if k in ("teacher", "data", "autoencoder", "iterations")}  # fmt: skip
             return StudentTrainConfig.model_validate({**cfg.model_dump(), **keep})
@@ -68,6 +71,7 @@ def student_cmd(
     num_envs: Annotated[int | None, typer.Option(help=_H("num_envs"))] = None,
     max_clips: Annotated[int | None, typer.Option(help=_H("max_clips"))] = None,
     seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
+    exclude_families: ExcludeOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Train the deployable student by DAgger from the teacher and export RUN/artifact."""
@@ -84,7 +88,11 @@ def student_cmd(
               "seed": seed}  # fmt: skip
     if generator is not None and latents is None:
         fields["latents"] = "both"
-    cfg = _config(preset, out, resume, {k: v for k, v in fields.items() if v is not None})
+    fields = {
+        **{k: v for k, v in fields.items() if v is not None},
+        **exclude_fields(exclude_families),
+    }
+    cfg = _config(preset, out, resume, fields)
     try:
         if quiet:
             res = run_train_student(cfg, resume=resume)

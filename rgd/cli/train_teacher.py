@@ -15,7 +15,7 @@ import typer
 
 from rgd.cli.app import fail
 from rgd.cli.progress import IterationBar, num
-from rgd.cli.train_group import train_app
+from rgd.cli.train_group import ExcludeOpt, exclude_fields, resume_mismatch, train_app
 from train.teacher.config import TeacherTrainConfig
 
 _H = TeacherTrainConfig.help
@@ -39,6 +39,9 @@ def _config(data: Path, preset: str, out: Path | None, resume: bool, overrides: 
         if resume and saved is not None and saved.is_file():
             # the run's own config; only the data path and the stage lengths may change
             cfg = TeacherTrainConfig.load(saved)
+            why = resume_mismatch(cfg.model_dump(), overrides)
+            if why:
+                fail(f"cannot resume {out}: {why}")
             keep = {k: v for k, v in overrides.items() if k in ("stage1_iters", "stage2_iters")}
             return TeacherTrainConfig.model_validate(
                 {**cfg.model_dump(), "data": str(data), **keep}
@@ -63,6 +66,7 @@ def teacher_cmd(
     seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
     stage1_iters: Annotated[int | None, typer.Option(help=_H("stage1_iters"))] = None,
     stage2_iters: Annotated[int | None, typer.Option(help=_H("stage2_iters"))] = None,
+    exclude_families: ExcludeOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Train the privileged teacher: all clips, the error-based filter, the general teacher."""
@@ -71,7 +75,8 @@ def teacher_cmd(
     from train.teacher.runner import TrainingStopped, run_train_teacher
 
     over = {"seed": seed, "stage1_iters": stage1_iters, "stage2_iters": stage2_iters}
-    cfg = _config(data, preset, out, resume, {k: v for k, v in over.items() if v is not None})
+    over = {**{k: v for k, v in over.items() if v is not None}, **exclude_fields(exclude_families)}
+    cfg = _config(data, preset, out, resume, over)
     main_rank = os.environ.get("RANK", "0") == "0"  # under torchrun only rank 0 reports
     try:
         if quiet or not main_rank:

@@ -114,6 +114,7 @@ def test_eval_ablations_quick(latent_artifacts, mlp_artifacts, tmp_path):
         g = res["generalization"][k]
         assert g["seen"]["clips"] + g["heldout"]["clips"] == clips
         assert g["heldout"]["families"] == ["spin"]  # the quick data's held-out family
+        assert g["saw_heldout"] == ["autoencoder", "generator", "teacher", "student"]
     steps = [d["steps"] for d in res["ddim"]]
     assert steps == [1, 2, 10]
     lat = [d["latency_ms"]["p50"] for d in res["ddim"]]
@@ -125,6 +126,7 @@ def test_eval_ablations_quick(latent_artifacts, mlp_artifacts, tmp_path):
     assert set(res["experts"]) == {"1", "3"}
     assert "not run: compute" in res["head"]["not_run"]
     md = res["markdown"]
+    assert "no (autoencoder, generator, teacher, student saw them)" in md
     for title in ("Table 4, left", "Table 4, right", "DDIM steps", "Table 6", "experts",
                   "Table 5"):  # fmt: skip
         assert title in md

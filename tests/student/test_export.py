@@ -12,6 +12,7 @@ from policies.artifact import load_artifact
 from policies.export import ExportError
 from policies.observation import HISTORY_DIM, LATENT_DIM
 from tests.student.conftest import quick_student_config
+from train.envs.motion_lib import select_motions
 from train.student.export import export_student, load_student
 from train.student.runner import data_hash, run_train_student
 
@@ -33,7 +34,8 @@ def test_artifact_manifest_and_parity(trained, student_data):
     assert m.training_config["student"]["data"] == str(student_data)
     assert m.training_config["iteration"] == 2
     assert "placeholder" in m.training_config["generator"]
-    assert m.data_hash == data_hash(student_data, "train", 4) and len(m.data_hash) == 64
+    paths = [p for p, _ in select_motions(student_data, "train", 4)]
+    assert m.data_hash == data_hash(paths) and len(m.data_hash) == 64
     assert m.code_commit
     # the exported student acts as the trained one (DDIM from zero noise)
     student, _ = load_student(out / "student.pt")
@@ -62,3 +64,23 @@ def test_export_refuses_a_student_of_another_observation_layout(trained, tmp_pat
     torch.save(blob, run / "student.pt")
     with pytest.raises(ExportError, match="proprio_terms"):
         export_student(run)
+
+
+def test_manifest_records_which_parts_were_trained_without_the_heldout_families(
+    trained, student_data, autoencoder_run, teacher_file, tmp_path
+):
+    from train.compare.ablations import parts_that_saw
+
+    cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "run",
+                               iterations=1, exclude_families=("wave",))  # fmt: skip
+    res = run_train_student(cfg)
+    m = load_artifact(res["artifact"], load_generator=False).manifest
+    assert m.training_config["excluded_families"] == {
+        "student": ["wave"],
+        "teacher": [],
+        "autoencoder": [],
+    }  # the fixtures' teacher and autoencoder saw every family; no generator was given
+    assert parts_that_saw(m, ("wave",)) == ["autoencoder", "generator", "teacher"]
+    full = load_artifact(trained[0] / "artifact", load_generator=False).manifest
+    assert m.data_hash != full.data_hash
+    assert parts_that_saw(full, ("wave",)) == ["autoencoder", "generator", "teacher", "student"]

@@ -33,6 +33,17 @@ def test_loads_the_tiny_library(tiny_data):
     assert len(d.content_hash()) == 64
 
 
+def test_excluded_families_leave_training_and_validation_not_test(tiny_data):
+    full, d = load_data(tiny_data), load_data(tiny_data, exclude_families=("backflip", "clap"))
+    for split in ("train", "val"):
+        fams = {c.family for c in d.split(split)}
+        assert fams == {c.family for c in full.split(split)} - {"backflip", "clap"}
+    assert {c.name for c in d.split("test")} == {c.name for c in full.split("test")}
+    assert d.content_hash() != full.content_hash()
+    with pytest.raises(DataError, match=r"no clips of the families \['spin'\].*backflip"):
+        load_data(tiny_data, exclude_families=("spin",))
+
+
 def test_a_build_output_folder_resolves_to_its_humanml3d(tiny_data):
     assert resolve_data_dir(str(tiny_data.parent)) == tiny_data.resolve()
 

@@ -4,8 +4,10 @@
   with latents generated from the clip's caption by its artifact's generator, in-process
   (``train.eval_tracking``).
 * Generalization (Table 4 right): the same records split into seen families and
-  ``heldout_families``. It means "families the generator never saw" only when the generator
-  and the student were trained without them.
+  ``heldout_families``. It means "families the models never saw" only when the artifact's
+  autoencoder, generator, teacher and student were trained with ``--exclude-families``
+  covering them; the manifest records each part's exclusion and the table says which parts
+  saw the held-out families.
 * DDIM steps: per step count, the student's tick latency (one thread, p50/p99 over
   ``latency_iters`` calls) and its tracking success / E_mpkpe; a PNG curve.
 * Causal adaptive sampling (Table 6): two teacher runs (``rgd train teacher``), identical but
@@ -76,6 +78,16 @@ def split_families(res: dict, heldout: tuple[str, ...]) -> dict:
             "e_mpkpe": _mean(rows, "e_mpkpe"),
         }
     return out
+
+
+TRAINED_PARTS = ("autoencoder", "generator", "teacher", "student")
+
+
+def parts_that_saw(manifest, heldout: tuple[str, ...]) -> list[str]:
+    """The parts of an artifact trained with (some of) the held-out families, from the
+    exclusions its manifest records (a part with no record saw everything)."""
+    held = manifest.training_config.get("excluded_families") or {}
+    return [p for p in TRAINED_PARTS if not set(heldout) <= set(held.get(p, []))]
 
 
 def student_latency(art, steps: int, iters: int) -> dict:
@@ -209,6 +221,7 @@ def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
         res["student"][k]["artifact"] = arts[k]
         res["student"][k]["per_clip"] = r["per_clip"]
         res["generalization"][k] = split_families(r, cfg.heldout_families)
+        res["generalization"][k]["saw_heldout"] = parts_that_saw(a.manifest, cfg.heldout_families)
     res["ddim"] = ddim_curve(loaded["diffusion"], data, cfg, echo)
     if cfg.plot:
         res["plot"] = str(plot_ddim(res["ddim"], cfg.plot, loaded["diffusion"].manifest.name))
@@ -238,13 +251,15 @@ def markdown(res: dict) -> str:
     gen_rows = []
     for k, g in res["generalization"].items():
         s, h = g["seen"], g["heldout"]
-        gen_rows.append([names[k], s["clips"], s["success"], s["e_mpkpe"], h["clips"],
+        saw = g.get("saw_heldout", list(TRAINED_PARTS))
+        unseen = "yes" if not saw else f"no ({', '.join(saw)} saw them)"
+        gen_rows.append([names[k], unseen, s["clips"], s["success"], s["e_mpkpe"], h["clips"],
                          h["success"], h["e_mpkpe"]])  # fmt: skip
     parts += [
         f"**Generalization (Table 4, right)**: held-out families "
         f"{', '.join(res['heldout_families']) or '-'}",
-        md_table(["Student", "Seen clips", "Seen succ.", "Seen E_mpkpe [m]", "Held-out clips",
-                  "Held-out succ.", "Held-out E_mpkpe [m]"], gen_rows),
+        md_table(["Student", "Never seen", "Seen clips", "Seen succ.", "Seen E_mpkpe [m]",
+                  "Held-out clips", "Held-out succ.", "Held-out E_mpkpe [m]"], gen_rows),
     ]  # fmt: skip
     ddim_rows = [
         [r["steps"], r["latency_ms"]["p50"], r["latency_ms"]["p99"], r["success"], r["e_mpkpe"]]

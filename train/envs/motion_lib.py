@@ -16,6 +16,7 @@ import numpy as np
 
 from sim.g1_motion import G1_MOTION_FPS, G1Motion, MotionFileError
 from sim.geometry import angular_velocity_local, linear_velocity, rpy
+from train.data.heldout import FamilyError, kept
 
 G1_DIR = "g1"
 
@@ -39,6 +40,32 @@ def motion_paths(data: str | Path, split: str | None = None) -> list[Path]:
     if not paths:
         raise FileNotFoundError(f"{g1}: no reference motions (*.npz)")
     return paths
+
+
+def motion_family(m: G1Motion) -> str:
+    """A clip's motion family: ``meta.family``, else its name without the trailing index."""
+    return str(m.meta.get("family", m.name.rsplit("_", 1)[0]))
+
+
+def select_motions(
+    data: str | Path,
+    split: str | None = None,
+    max_clips: int | None = None,
+    exclude_families: tuple[str, ...] = (),
+) -> list[tuple[Path, G1Motion]]:
+    """The files and motions a run uses, in order: the split's clips without those of
+    ``exclude_families`` (``MotionFileError`` if that exclusion is invalid), then the first
+    ``max_clips``."""
+    paths = motion_paths(data, split)
+    if not exclude_families:
+        return [(p, G1Motion.load(p)) for p in paths[:max_clips]]
+    pairs = [(p, G1Motion.load(p)) for p in paths]
+    where = f"{data} ({split or 'all'})"
+    try:
+        pairs = kept(pairs, lambda pm: motion_family(pm[1]), exclude_families, where)
+    except FamilyError as e:
+        raise MotionFileError(str(e)) from None
+    return pairs[:max_clips]
 
 
 @dataclass
@@ -82,7 +109,7 @@ class MotionLibrary:
         quat = cat(lambda m: m.root_quat / np.linalg.norm(m.root_quat, axis=1, keepdims=True))
         return cls(
             names=[m.name for m in motions],
-            families=[str(m.meta.get("family", m.name.rsplit("_", 1)[0])) for m in motions],
+            families=[motion_family(m) for m in motions],
             start=np.concatenate([[0], np.cumsum(length)[:-1]]),
             length=length,
             fps=G1_MOTION_FPS,
@@ -100,10 +127,15 @@ class MotionLibrary:
 
     @classmethod
     def from_dir(
-        cls, data: str | Path, split: str | None = None, max_clips: int | None = None
+        cls,
+        data: str | Path,
+        split: str | None = None,
+        max_clips: int | None = None,
+        exclude_families: tuple[str, ...] = (),
     ) -> MotionLibrary:
-        paths = motion_paths(data, split)[:max_clips]
-        return cls.from_motions([G1Motion.load(p) for p in paths])
+        return cls.from_motions(
+            [m for _, m in select_motions(data, split, max_clips, exclude_families)]
+        )
 
     def subset(self, keep: list[int]) -> MotionLibrary:
         """The library of the clips ``keep`` (e.g. those the error filter kept)."""

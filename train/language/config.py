@@ -19,6 +19,7 @@ from pydantic import Field, model_validator
 
 from policies.config import AutoencoderConfig, GeneratorConfig
 from rgd.config import RgdConfig, preset, register_preset
+from train.data.heldout import ExcludeFamilies
 
 # fields that may differ between a checkpoint's config and the run resuming it: they change
 # how long or how visibly a run goes, never what a step computes
@@ -38,6 +39,7 @@ class TrainCommon(RgdConfig):
     synth_preset: Literal["quick", "default"] = Field(
         "default", description="rgd-synth preset built when no --data is given."
     )
+    exclude_families: ExcludeFamilies = ()
     out: str = Field("runs/language", description="Run folder (config, checkpoints, logs).")
     seed: int = Field(0, ge=0, description="Seed of initialization, batches and noise.")
     steps: int = Field(1000, ge=1, description="Optimizer steps in total (count).")
@@ -182,6 +184,11 @@ class AllLanguageConfig(RgdConfig):
     replications: int | None = Field(None, ge=1, description="Eval replications (preset's).")
     render: int = Field(0, ge=0, description="Gallery MP4s written by the evaluation.")
     threads: int = Field(1, ge=1, le=64, description="Torch intra-op threads.")
+    exclude_families: tuple[str, ...] = Field(
+        (),
+        description="Motion families the autoencoder and generator never see (held-out "
+        "generalization); the evaluator, the instrument, is trained on every family.",
+    )
 
 
 # ---- presets ---------------------------------------------------------------------------------

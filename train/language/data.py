@@ -21,6 +21,7 @@ from typing import Literal
 
 import numpy as np
 
+from train.data.heldout import FamilyError, check_exclusion
 from train.data.humanml3d import SPLITS, HumanML3DDataset
 
 Format = Literal["humanml3d", "motionmillion"]
@@ -170,8 +171,10 @@ def load_data(
     splits: tuple[str, ...] = ("train", "val", "test"),
     min_frames: int | None = None,
     need: tuple[str, ...] = ("train",),
+    exclude_families: tuple[str, ...] = (),
 ) -> LanguageData:
-    """Load and validate ``splits`` of ``root`` (those in ``need`` must exist)."""
+    """Load and validate ``splits`` of ``root`` (those in ``need`` must exist), without the
+    clips of ``exclude_families`` in the splits trained or validated on."""
     if not root.is_dir():
         raise DataError(f"{root}: no such dataset folder")
     fmt = detect_format(root)
@@ -193,7 +196,23 @@ def load_data(
         out.splits[split] = [_clip(it) for it in ds.items]
         if split in need and not out.splits[split]:
             raise DataError(f"{_split_file(root, fmt, split)}: no usable clips")
+    if exclude_families:
+        _exclude(out, exclude_families)
     return out
+
+
+TRAINING_SPLITS = ("train", "val")  # the test split keeps the held-out families
+
+
+def _exclude(data: LanguageData, families: tuple[str, ...]) -> None:
+    train = data.splits.get("train", [])
+    try:
+        check_exclusion(families, (c.family for c in train), f"{data.root} (train)")
+    except FamilyError as e:
+        raise DataError(str(e)) from None
+    for split in TRAINING_SPLITS:
+        if split in data.splits:
+            data.splits[split] = [c for c in data.splits[split] if c.family not in families]
 
 
 def _clip(it) -> Clip:

@@ -22,9 +22,10 @@ def stage_configs(cfg: AllLanguageConfig) -> dict:
     """The resolved configs of the stages (what each stage's run folder will record)."""
     out = Path(cfg.out)
     common = {"data": cfg.data, "seed": cfg.seed, "threads": cfg.threads}
-    ae = preset("train.autoencoder", cfg.preset, out=str(out / "autoencoder"), **common)
+    held = {"exclude_families": cfg.exclude_families}
+    ae = preset("train.autoencoder", cfg.preset, out=str(out / "autoencoder"), **common, **held)
     gen = preset("train.generator", cfg.preset, out=str(out / "generator"),
-                 autoencoder=str(out / "autoencoder"), **common)  # fmt: skip
+                 autoencoder=str(out / "autoencoder"), **common, **held)  # fmt: skip
     ev = preset("train.evaluator", cfg.preset, out=str(out / "evaluator"), **common)
     over = {"generator": str(out / "generator"), "evaluator": str(out / "evaluator"),
             "data": cfg.data, "seed": cfg.seed, "render": cfg.render,

@@ -22,7 +22,7 @@ def setup(cfg: TrainCommon) -> tuple[DistInfo, LanguageData]:
     torch.set_num_threads(cfg.threads)
     info = init_distributed(cfg.device)
     root = rank0_first(info, lambda: resolve_data_dir(cfg.data, cfg.synth_preset))
-    return info, load_data(Path(root))
+    return info, load_data(Path(root), exclude_families=cfg.exclude_families)
 
 
 def with_data(cfg: C, data: LanguageData, **more: Any) -> C:

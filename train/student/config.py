@@ -15,6 +15,7 @@ from pydantic import Field, model_validator
 
 from policies.config import StudentConfig
 from rgd.config import RgdConfig, register_preset
+from train.data.heldout import ExcludeFamilies
 
 
 class DaggerConfig(RgdConfig):
@@ -66,6 +67,7 @@ class StudentTrainConfig(RgdConfig):
     out: str = Field("runs/student", description="Run folder.")
     train_split: str = Field("train", description="Split list the student trains on.")
     max_clips: int | None = Field(None, ge=1, description="Use at most this many clips.")
+    exclude_families: ExcludeFamilies = ()
     num_envs: int = Field(32, ge=1, le=8192, description="Environments.")
     nthread: int = Field(2, ge=1, le=64, description="Physics threads.")
     domain_randomization: bool = Field(True, description="Randomize as the teacher's env did.")

@@ -20,6 +20,7 @@ from policies.export import ExportError, export_artifact, random_modules
 from policies.manifest import robot_fields
 from policies.student import build_student
 from train.student.runner import STUDENT_FILE
+from train.teacher.checkpoint import teacher_excluded_families
 
 PLACEHOLDER_GENERATOR = (
     "untrained placeholder (policies.export.random_modules); re-export with a trained generator"
@@ -55,7 +56,7 @@ def export_student(
     run_dir: str | Path, out: str | Path | None = None, name: str | None = None
 ) -> Path:
     """Write ``out`` (default ``RUN/artifact``) from ``RUN/student.pt``; returns it."""
-    from train.language.models import load_autoencoder, load_generator
+    from train.language.models import load_autoencoder, load_generator, read_model
 
     run = Path(run_dir)
     student, blob = load_student(run / STUDENT_FILE)
@@ -65,15 +66,25 @@ def export_student(
         "student": tc, "iteration": blob["iteration"], "teacher": tc["teacher"],
         "latent_sources": blob.get("latent_sources"), "autoencoder_run": tc["autoencoder"],
     }  # fmt: skip
+    held = {"student": list(tc.get("exclude_families", [])),
+            "teacher": teacher_excluded_families(tc["teacher"]),
+            "autoencoder": _excluded(read_model(tc["autoencoder"], "autoencoder"))}  # fmt: skip
     if tc.get("generator"):
         gen, ae, st = load_generator(tc["generator"])
         training.update(generator=tc["generator"], generator_step=st.get("step"))
+        held["generator"] = _excluded(st)
     else:
         gen = random_modules("default", seed=0)[1]
         ae, _ = load_autoencoder(tc["autoencoder"])
         training["generator"] = PLACEHOLDER_GENERATOR
+    training["excluded_families"] = held
     art = Path(out) if out is not None else run / "artifact"
     return export_artifact(
         art, student, gen, ae, name=name or f"student-{student.cfg.kind}",
         training_config=training, data_hash=blob["data_hash"],
     )  # fmt: skip
+
+
+def _excluded(model_state: dict) -> list[str]:
+    """The families a language model's run excluded (its saved ``train_config``)."""
+    return list((model_state.get("train_config") or {}).get("exclude_families", []))

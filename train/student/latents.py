@@ -26,7 +26,7 @@ import torch
 from policies.observation import LATENT_DIM, TOKEN_HZ
 from rgd.daemon.controller import token_slot
 from sim.g1_motion import G1Motion
-from train.envs.motion_lib import motion_paths
+from train.envs.motion_lib import select_motions
 
 
 class LatentError(ValueError):
@@ -75,7 +75,7 @@ class ClipLatents:
 def clip_motions(data: str | Path, split: str | None, max_clips: int | None) -> list[G1Motion]:
     """The G1 motions a ``MotionLibrary.from_dir(data, split, max_clips)`` holds, in order
     (for their captions and sources)."""
-    return [G1Motion.load(p) for p in motion_paths(data, split)[:max_clips]]
+    return [m for _, m in select_motions(data, split, max_clips)]
 
 
 def feature_path(data: str | Path, m: G1Motion) -> Path:

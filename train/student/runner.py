@@ -21,7 +21,7 @@ import torch
 from policies.observation import layout_manifest
 from policies.student import build_student
 from train.envs.config import DRConfig, TerminationConfig, TrackingEnvConfig
-from train.envs.motion_lib import MotionLibrary, motion_paths
+from train.envs.motion_lib import MotionLibrary, select_motions
 from train.envs.tracking_env import TrackingEnv
 from train.student.config import StudentTrainConfig
 from train.student.dagger import (
@@ -32,7 +32,7 @@ from train.student.dagger import (
     imitation_loss,
     update,
 )
-from train.student.latents import build_latents, clip_motions, export_generator
+from train.student.latents import build_latents, export_generator
 from train.teacher import checkpoint as ck
 from train.teacher.runner import TrainingStopped, _Stop
 
@@ -41,10 +41,10 @@ STUDENT_FILE = "student.pt"
 PROBE_SIZE = 1024
 
 
-def data_hash(data: str | Path, split: str | None, max_clips: int | None) -> str:
+def data_hash(paths: list[Path]) -> str:
     """sha256 over the names and bytes of the motion files trained on."""
     h = hashlib.sha256()
-    for p in motion_paths(data, split)[:max_clips]:
+    for p in paths:
         h.update(p.name.encode() + b"\0" + hashlib.sha256(p.read_bytes()).digest())
     return h.hexdigest()
 
@@ -74,8 +74,10 @@ class StudentTrainer:
         if teacher_env is None:
             raise FileNotFoundError(f"{cfg.teacher}: the teacher file records no environment")
         self.env_cfg = student_env_config(teacher_env, cfg)
-        self.lib = MotionLibrary.from_dir(cfg.data, cfg.train_split, cfg.max_clips)
-        self.data_hash = data_hash(cfg.data, cfg.train_split, cfg.max_clips)
+        sel = select_motions(cfg.data, cfg.train_split, cfg.max_clips, cfg.exclude_families)
+        self.motions = [m for _, m in sel]
+        self.lib = MotionLibrary.from_motions(self.motions)
+        self.data_hash = data_hash([p for p, _ in sel])
         self.explicit = cfg.net.kind == "explicit"
         self.ae, _ = load_autoencoder(cfg.autoencoder)
         self.latents = None if self.explicit else self._latents()
@@ -110,16 +112,13 @@ class StudentTrainer:
 
     def _latents(self):
         cfg = self.cfg
-        motions = clip_motions(cfg.data, cfg.train_split, cfg.max_clips)
-        if [m.name for m in motions] != self.lib.names:
-            raise RuntimeError("motion files changed while loading")
         art = None
         if cfg.latents != "encode":
             art = self.run_dir / "latents" / "generator"
             if not (art / "manifest.json").is_file():
                 export_generator(cfg.generator, art)
         return build_latents(
-            cfg.data, motions, self.ae, cfg.latents, art, cfg.generated_variants, cfg.seed,
+            cfg.data, self.motions, self.ae, cfg.latents, art, cfg.generated_variants, cfg.seed,
             self.lib.fps,
         )  # fmt: skip
 

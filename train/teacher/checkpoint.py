@@ -69,6 +69,18 @@ def load(ckpt_dir: Path, rank: int) -> tuple[dict, dict]:
     return shared, mine
 
 
+def _teacher_file(path: str | Path) -> Path:
+    p = Path(path)
+    if p.is_dir():
+        info = latest(p / "checkpoints")
+        if (p / "teacher.pt").is_file():
+            return p / "teacher.pt"
+        if info is not None:
+            return p / "checkpoints" / info["file"]
+        raise FileNotFoundError(f"{path}: no teacher.pt and no checkpoint")
+    return p
+
+
 def load_teacher(path: str | Path):
     """The teacher networks (normalizers included) from ``teacher.pt``, a shared checkpoint
     file, or a run folder (its ``teacher.pt``, else its newest checkpoint); for DAgger
@@ -76,16 +88,7 @@ def load_teacher(path: str | Path):
     from policies.config import TeacherConfig
     from policies.teacher import TeacherActorCritic
 
-    p = Path(path)
-    if p.is_dir():
-        info = latest(p / "checkpoints")
-        if (p / "teacher.pt").is_file():
-            p = p / "teacher.pt"
-        elif info is not None:
-            p = p / "checkpoints" / info["file"]
-        else:
-            raise FileNotFoundError(f"{path}: no teacher.pt and no checkpoint")
-    blob = torch.load(p, weights_only=False)
+    blob = torch.load(_teacher_file(path), weights_only=False)
     if "state_dict" in blob:  # teacher.pt
         net, state, env = blob["net"], blob["state_dict"], blob.get("env")
     else:  # shared checkpoint
@@ -94,3 +97,10 @@ def load_teacher(path: str | Path):
     policy.load_state_dict(state)
     policy.eval()
     return policy, env
+
+
+def teacher_excluded_families(path: str | Path) -> list[str]:
+    """The motion families the teacher was trained without (``exclude_families``)."""
+    blob = torch.load(_teacher_file(path), weights_only=False)
+    own = blob if "state_dict" in blob else blob["config"]
+    return list(own.get("exclude_families", []))

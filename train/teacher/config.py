@@ -18,6 +18,7 @@ from pydantic import Field, model_validator
 
 from policies.config import TeacherConfig
 from rgd.config import RgdConfig, register_preset
+from train.data.heldout import ExcludeFamilies
 from train.envs.config import CASConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.observations import CRITIC_EXTRA_DIM
 
@@ -71,6 +72,7 @@ class TeacherTrainConfig(RgdConfig):
     train_split: str = Field("train", description="Split list the teacher trains on.")
     eval_split: str = Field("test", description="Held-out split for evaluation.")
     max_clips: int | None = Field(None, ge=1, description="Use at most this many clips.")
+    exclude_families: ExcludeFamilies = ()
     env: TrackingEnvConfig = Field(default_factory=TrackingEnvConfig, description="Env.")
     net: TeacherConfig = Field(
         default_factory=lambda: TeacherConfig(critic_extra_dim=CRITIC_EXTRA_DIM),

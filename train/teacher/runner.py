@@ -72,7 +72,9 @@ class TeacherTrainer:
         self.run_dir = Path(cfg.out)
         self.ckpt_dir = self.run_dir / "checkpoints"
         torch.set_num_threads(cfg.torch_threads)
-        self.lib_all = MotionLibrary.from_dir(cfg.data, cfg.train_split, cfg.max_clips)
+        self.lib_all = MotionLibrary.from_dir(
+            cfg.data, cfg.train_split, cfg.max_clips, cfg.exclude_families
+        )
         self.lib_eval = self._eval_library()
         torch.manual_seed(cfg.seed)
         self.policy = TeacherActorCritic(cfg.net)
@@ -297,7 +299,8 @@ class TeacherTrainer:
         p = self.run_dir / "teacher.pt"
         torch.save({"net": self.cfg.net.model_dump(mode="json"),
                     "state_dict": self.policy.state_dict(), "iteration": self.iteration,
-                    "env": self.cfg.env.model_dump(mode="json"), "kept": self.kept}, p)  # fmt: skip
+                    "env": self.cfg.env.model_dump(mode="json"), "kept": self.kept,
+                    "exclude_families": list(self.cfg.exclude_families)}, p)  # fmt: skip
         return p
 
     def close(self) -> None:

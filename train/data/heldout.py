@@ -1,0 +1,59 @@
+"""Held-out motion families: clips of named families left out of a training run.
+
+The paper's generalization table (Table 4, right) compares the students on motion families
+that the generator, the teacher and the student never saw. Every trainer takes the same
+``exclude_families`` field, checked here the same way: each name must be a family of the
+training data, the data must label its clips with families, and something must be left.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Annotated
+
+from pydantic import Field, StringConstraints
+
+FamilyName = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1)]
+ExcludeFamilies = Annotated[
+    tuple[FamilyName, ...],
+    Field(
+        description="Motion families left out of training (held-out generalization): their "
+        "clips are dropped from the training splits; the test split keeps them."
+    ),
+]
+
+
+class FamilyError(ValueError):
+    """An exclusion that cannot be applied; the message names the data and the families."""
+
+
+def parse_families(text: str | None) -> tuple[str, ...]:
+    """``"backflip, spin"`` -> ``("backflip", "spin")`` (CLI lists)."""
+    return tuple(f.strip() for f in (text or "").split(",") if f.strip())
+
+
+def check_exclusion(exclude: Iterable[str], families: Iterable[str | None], where: str) -> None:
+    """Raise ``FamilyError`` unless dropping ``exclude`` from clips of ``families`` is valid."""
+    exclude, fams = set(exclude), list(families)
+    if not exclude:
+        return
+    if any(f is None for f in fams):
+        raise FamilyError(f"{where}: its clips carry no family labels; cannot exclude families")
+    present = set(fams)
+    unknown = sorted(exclude - present)
+    if unknown:
+        raise FamilyError(
+            f"{where}: no clips of the families {unknown} to exclude "
+            f"(families present: {', '.join(sorted(present))})"
+        )
+    if present <= exclude:
+        raise FamilyError(f"{where}: excluding {sorted(exclude)} leaves no clips to train on")
+
+
+def kept(items: list, family_of, exclude: Iterable[str], where: str) -> list:
+    """``items`` without those whose family is in ``exclude`` (validated first)."""
+    exclude = set(exclude)
+    if not exclude:
+        return items
+    check_exclusion(exclude, (family_of(it) for it in items), where)
+    return [it for it in items if family_of(it) not in exclude]
