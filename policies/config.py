@@ -98,6 +98,13 @@ class GeneratorConfig(RgdConfig):
         description="Share of training masks that mask a suffix (the streaming order) "
         "instead of random positions.",
     )
+    head_kind: Literal["mlp", "dit"] = Field(
+        "mlp",
+        description="Diffusion head network: MAR's residual AdaLN MLP, or a small DiT over "
+        "patches of the token (the paper's Table 5).",
+    )
+    head_patches: int = Field(8, ge=1, le=64, description="DiT head: patches per token.")
+    head_heads: int = Field(4, ge=1, le=32, description="DiT head: attention heads.")
     head_depth: int = Field(16, ge=1, le=64, description="Residual AdaLN blocks in the head.")
     head_width: int = Field(192, ge=16, description="Diffusion head width.")
     head_batch_mul: int = Field(
@@ -137,6 +144,14 @@ class GeneratorConfig(RgdConfig):
     def _check(self):
         if self.width % self.heads:
             raise ValueError(f"width {self.width} not divisible by heads {self.heads}")
+        if self.head_kind == "dit" and self.token_dim % self.head_patches:
+            raise ValueError(
+                f"token_dim {self.token_dim} not divisible into {self.head_patches} patches"
+            )
+        if self.head_kind == "dit" and self.head_width % self.head_heads:
+            raise ValueError(
+                f"head_width {self.head_width} not divisible by head_heads {self.head_heads}"
+            )
         ok = {"ddpm_eps": ("ddim",), "sit_velocity": ("euler", "heun")}[self.objective]
         if self.sampler not in ok:
             raise ValueError(f"sampler {self.sampler!r} does not fit objective {self.objective!r}")

@@ -12,6 +12,10 @@ unconditional ``z``) denoise the *same* noisy token, and the guided prediction
 
 Sampling takes its step table as an argument (``schedule`` makes it), so an exported head
 needs only the tables of the step counts it serves, not the step embedder.
+
+``DiTHead`` is the same denoiser and samplers with a small DiT as the network (the paper's
+Table 5 compares the two): the token is cut into ``patches`` pieces that attend to each other
+in AdaLN-Zero transformer blocks, modulated the same way.
 """
 
 from __future__ import annotations
@@ -71,15 +75,12 @@ class DiffusionHead(nn.Module):
         self.train_timesteps, self.batch_mul = train_timesteps, batch_mul
         self.time_scale = SIT_TIME_SCALE
         self.x0_clip = float(x0_clip)
-        self.n_mod = (3 * depth + 2) * width
-        self.x_in = nn.Linear(token_dim, width)
+        self.n_mod = self._build(token_dim, width, depth)
         self.z_embed = nn.Linear(cond_dim, width)
         self.t_embed = TimestepEmbedder(width, freq_dim)
         self.mod_z = nn.Linear(width, self.n_mod)
         self.mod_t = nn.Linear(width, self.n_mod, bias=False)
-        self.blocks = nn.ModuleList([HeadBlock(width) for _ in range(depth)])
         self.final_norm = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
-        self.out = nn.Linear(width, token_dim)
         self.register_buffer("ac", alphas_cumprod(train_timesteps, noise_schedule))
         for m in (self.mod_z, self.mod_t, self.out):
             nn.init.zeros_(m.weight)
@@ -87,6 +88,13 @@ class DiffusionHead(nn.Module):
                 nn.init.zeros_(m.bias)
 
     # ---- network ---------------------------------------------------------------------------
+
+    def _build(self, token_dim: int, width: int, depth: int) -> int:
+        """The input, blocks and output layers; returns the modulation size."""
+        self.x_in = nn.Linear(token_dim, width)
+        self.blocks = nn.ModuleList([HeadBlock(width) for _ in range(depth)])
+        self.out = nn.Linear(width, token_dim)
+        return (3 * depth + 2) * width
 
     def cond_modulation(self, z: Tensor) -> Tensor:
         return self.mod_z(F.silu(self.z_embed(z)))
@@ -197,3 +205,64 @@ class DiffusionHead(nn.Module):
         """Eager convenience: compute the schedule, then sample."""
         mods, coef = self.schedule(steps)
         return self.sample_scheduled(z_c, z_u, noise, cfg, mods, coef)
+
+
+class DiTBlock(nn.Module):
+    """AdaLN-Zero transformer block over a token's patches: attention, then an MLP."""
+
+    def __init__(self, width: int, heads: int, mlp_ratio: int = 4):
+        super().__init__()
+        self.heads = heads
+        self.norm1 = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
+        self.qkv = nn.Linear(width, 3 * width)
+        self.proj = nn.Linear(width, width)
+        self.norm2 = nn.LayerNorm(width, elementwise_affine=False, eps=1e-6)
+        self.fc1 = nn.Linear(width, mlp_ratio * width)
+        self.fc2 = nn.Linear(mlp_ratio * width, width)
+
+    def attend(self, x: Tensor) -> Tensor:
+        r, n, w = x.shape
+        qkv = self.qkv(x).view(r, n, 3, self.heads, w // self.heads).permute(2, 0, 3, 1, 4)
+        y = F.scaled_dot_product_attention(qkv[0], qkv[1], qkv[2])
+        return self.proj(y.transpose(1, 2).reshape(r, n, w))
+
+    def forward(self, x: Tensor, mods: Tensor) -> Tensor:
+        """``x`` [R, P, W]; ``mods`` [R, 6, W]: shift, scale, gate of attention and MLP."""
+        m = mods.unsqueeze(2)  # [R, 6, 1, W]: broadcast over the patches
+        x = x + m[:, 2] * self.attend(modulate(self.norm1(x), m[:, 0], m[:, 1]))
+        h = self.fc2(
+            F.gelu(self.fc1(modulate(self.norm2(x), m[:, 3], m[:, 4])), approximate="tanh")
+        )
+        return x + m[:, 5] * h
+
+
+class DiTHead(DiffusionHead):
+    """``DiffusionHead`` with a DiT over ``patches`` pieces of the token as its network."""
+
+    def __init__(self, token_dim: int, cond_dim: int, patches: int = 8, heads: int = 4, **kw):
+        if token_dim % patches:
+            raise ValueError(f"token_dim {token_dim} not divisible into {patches} patches")
+        width = kw.get("width", 256)
+        if width % heads:
+            raise ValueError(f"head width {width} not divisible by {heads} attention heads")
+        self._shape = (patches, heads)
+        super().__init__(token_dim, cond_dim, **kw)
+
+    def _build(self, token_dim: int, width: int, depth: int) -> int:
+        patches, heads = self._shape
+        self.patches = patches
+        self.x_in = nn.Linear(token_dim // patches, width)
+        self.pos = nn.Parameter(torch.randn(patches, width) * 0.02)
+        self.blocks = nn.ModuleList([DiTBlock(width, heads) for _ in range(depth)])
+        self.out = nn.Linear(width, token_dim // patches)
+        return (6 * depth + 2) * width
+
+    def run(self, x: Tensor, mods: Tensor) -> Tensor:
+        r, w = x.shape[0], self.width
+        h = self.x_in(x.view(r, self.patches, -1)) + self.pos
+        o = 0
+        for blk in self.blocks:
+            h = blk(h, mods[:, o : o + 6 * w].view(r, 6, w))
+            o += 6 * w
+        shift, scale = mods[:, o : o + w].unsqueeze(1), mods[:, o + w : o + 2 * w].unsqueeze(1)
+        return self.out(modulate(self.final_norm(h), shift, scale)).reshape(r, self.token_dim)

@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from policies.config import GeneratorConfig
-from policies.diffusion_head import DiffusionHead
+from policies.diffusion_head import DiffusionHead, DiTHead
 from policies.layers import modulate
 from policies.masking import sample_training_mask
 
@@ -130,9 +130,12 @@ class MaskedAutoregressiveGenerator(nn.Module):
         self.final_ada = nn.Linear(w, 2 * w)
         nn.init.zeros_(self.final_ada.weight)
         nn.init.zeros_(self.final_ada.bias)
-        self.head = DiffusionHead(
+        dit = {"patches": cfg.head_patches, "heads": cfg.head_heads}
+        head_cls, extra = (DiTHead, dit) if cfg.head_kind == "dit" else (DiffusionHead, {})
+        self.head = head_cls(
             cfg.token_dim,
             w,
+            **extra,
             width=cfg.head_width,
             depth=cfg.head_depth,
             objective=cfg.objective,

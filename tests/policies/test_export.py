@@ -100,6 +100,24 @@ def test_torchscript_parity_of_exported_files(quick_artifact):
         assert torch.allclose(dt(z), ae.denormalize(ae.eval().decode(z)), atol=1e-5)
 
 
+def test_generator_with_a_dit_head_exports_with_parity(tmp_path):
+    """Table 5's DiT diffusion head goes through the same export, parity check and loader."""
+    from policies.generator import MaskedAutoregressiveGenerator
+    from policies.layers import randomize_zero_init_
+    from rgd.config import preset
+
+    student, _, ae = random_modules("quick", seed=2)
+    cfg = preset("net.generator", "quick", head_kind="dit", head_width=64, head_depth=2)
+    torch.manual_seed(0)
+    gen = randomize_zero_init_(MaskedAutoregressiveGenerator(cfg), std=0.05).eval()
+    out = export_artifact(tmp_path / "dit", student, gen, ae, name="dit")
+    assert check_generator_parity(gen, torch.jit.load(str(out / "generator.ts"))) <= 1e-5
+    art = load_artifact(out)
+    assert art.manifest.generator.config["head_kind"] == "dit"
+    z = art.generator.generate("a person waves", 2.0, seed=0)
+    assert z.shape == (10, 64) and np.isfinite(z).all()
+
+
 def test_export_artifact_with_a_baseline_student(tmp_path):
     from policies.config import StudentConfig
     from policies.student import MLPStudent

@@ -210,8 +210,10 @@ def test_config_rejects_mismatched_sampler():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("objective", ["ddpm_eps", "sit_velocity"])
-def test_generator_overfits_two_prompts(objective, seeded):
+@pytest.mark.parametrize(
+    "objective,head", [("ddpm_eps", "mlp"), ("sit_velocity", "mlp"), ("sit_velocity", "dit")]
+)
+def test_generator_overfits_two_prompts(objective, head, seeded):
     """Two 'prompts' with fixed token sequences: after training, sampling (temporal order,
     guidance 1) reproduces each prompt's sequence, not the other one."""
     torch.manual_seed(0)
@@ -223,6 +225,8 @@ def test_generator_overfits_two_prompts(objective, seeded):
         dropout=0.0,
         sampling_steps=20,
         head_width=128,
+        head_kind=head,
+        head_depth=4 if head == "mlp" else 2,
         objective=objective,
         sampler=sampler,
     )
