@@ -109,6 +109,11 @@ def ablations_cmd(
     latency_iters: Annotated[int | None, typer.Option(help=_A("latency_iters"))] = None,
     teacher_preset: Annotated[str | None, typer.Option(help=_A("teacher_preset"))] = None,
     teacher_iters: Annotated[int | None, typer.Option(help=_A("teacher_iters"))] = None,
+    head: Annotated[bool | None, typer.Option("--head/--no-head", help=_A("head"))] = None,
+    language_run: Annotated[str | None, typer.Option(help=_A("language_run"))] = None,
+    head_steps: Annotated[int | None, typer.Option(help=_A("head_steps"))] = None,
+    dit_depth: Annotated[int | None, typer.Option(help=_A("dit_depth"))] = None,
+    head_replications: Annotated[int | None, typer.Option(help=_A("head_replications"))] = None,
     json_path: Annotated[str | None, typer.Option("--json", help=_A("json_path"))] = None,
     markdown: Annotated[str | None, typer.Option(help=_A("markdown"))] = None,
     plot: Annotated[str | None, typer.Option(help=_A("plot"))] = None,
@@ -117,15 +122,18 @@ def ablations_cmd(
     preset: Annotated[str | None, typer.Option(help="Preset: quick or default.")] = None,
     quiet: Quiet = False,
 ) -> None:
-    """Diffusion vs MLP, held-out families, DDIM steps curve, CAS on/off, experts."""
-    fams = tuple(f.strip() for f in heldout.split(",") if f.strip()) if heldout else None
+    """Diffusion vs MLP, held-out families, DDIM steps curve, CAS on/off, experts, heads."""
+    from train.data.heldout import parse_families
+
+    fams = parse_families(heldout) if heldout else None
     over = {"diffusion_artifacts": diffusion_artifacts, "mlp_artifacts": mlp_artifacts,
             "data": data, "split": split, "clips": clips, "heldout_families": fams,
             "ddim_steps": _ints(ddim_steps), "experts": _ints(experts), "cas": cas,
             "latency_iters": latency_iters,
-            "teacher_preset": teacher_preset, "teacher_iters": teacher_iters,
-            "json_path": json_path, "markdown": markdown, "plot": plot, "work_dir": work_dir,
-            "seed": seed}  # fmt: skip
+            "teacher_preset": teacher_preset, "teacher_iters": teacher_iters, "head": head,
+            "language_run": language_run, "head_steps": head_steps, "dit_depth": dit_depth,
+            "head_replications": head_replications, "json_path": json_path,
+            "markdown": markdown, "plot": plot, "work_dir": work_dir, "seed": seed}  # fmt: skip
     cfg = _config("eval.ablations", quick, preset, over)
     from policies.manifest import ArtifactError
     from sim.g1_motion import MotionFileError

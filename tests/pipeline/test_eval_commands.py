@@ -130,3 +130,20 @@ def test_eval_ablations_quick(latent_artifacts, mlp_artifacts, tmp_path):
     for title in ("Table 4, left", "Table 4, right", "DDIM steps", "Table 6", "experts",
                   "Table 5"):  # fmt: skip
         assert title in md
+
+
+def test_head_comparison_trains_both_heads_and_tabulates_them(tmp_path):
+    """Table 5 at toy size: one generator per head kind on one AE and evaluator."""
+    import train.compare.config  # noqa: F401
+    from rgd.config import preset
+    from train.compare.head import head_comparison, head_markdown
+
+    cfg = preset("eval.ablations", "quick", head=True, head_steps=8, head_replications=1)
+    res = head_comparison(cfg, tmp_path, lambda m: None)
+    assert set(res["rows"]) == {"mlp", "dit"}
+    for kind, r in res["rows"].items():
+        assert r["head"] == kind and r["steps"] == 8 and r["head_params"] > 0
+        assert 0.0 <= r["r_precision_top3"] <= 1.0 and r["fid"] >= 0.0
+    assert res["rows"]["dit"]["depth"] == cfg.dit_depth
+    md = head_markdown(res)
+    assert "DiT" in md and "Ground truth" in md and md.count("\n") == 4

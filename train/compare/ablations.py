@@ -13,8 +13,8 @@
 * Causal adaptive sampling (Table 6): two teacher runs (``rgd train teacher``), identical but
   for ``env.cas.enabled``, evaluated on the held-out split.
 * Experts (1, 3, 5, 7): teacher runs with ``net.num_experts`` set (CAS on; 5 is the CAS run).
-* The generator's diffusion head, MLP vs DiT (Table 5): not run (there is no DiT head in
-  ``policies/``, and it takes two generator trainings); the table says so.
+* The generator's diffusion head, MLP vs DiT (Table 5), with ``head``: two generator
+  trainings identical but for the head, one evaluator (``train.compare.head``).
 """
 
 from __future__ import annotations
@@ -34,12 +34,10 @@ from train.compare.common import (
     quick_data,
 )
 from train.compare.config import EvalAblationsConfig
+from train.compare.head import head_comparison, head_markdown
 
 ABLATION_FAMILIES = ("squat", "wave_right", "spin")  # quick data: spin is a held-out family
-HEAD_NOT_RUN = (
-    "not run: compute (no DiT diffusion head in policies/; the comparison needs a DiT head "
-    "and two generator trainings)"
-)
+HEAD_NOT_RUN = "not run: compute (two generator trainings; pass --head)"
 
 
 def _track(art, data: str, cfg: EvalAblationsConfig, steps: int | None = None) -> dict:
@@ -235,7 +233,7 @@ def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
 
     res["cas"] = {"on": teacher(True, 5), "off": teacher(False, 5)} if cfg.cas else None
     res["experts"] = {str(n): teacher(True, n) for n in cfg.experts}
-    res["head"] = {"not_run": HEAD_NOT_RUN}
+    res["head"] = head_comparison(cfg, work, echo) if cfg.head else {"not_run": HEAD_NOT_RUN}
     res.update(data=data, heldout_families=list(cfg.heldout_families), machine=machine(),
                commit=commit(), config=cfg.model_dump(mode="json"))  # fmt: skip
     return finish_report(res, cfg, t_start, markdown)
@@ -287,7 +285,5 @@ def markdown(res: dict) -> str:
         parts += ["**Number of experts**", md_table(t_head, e_rows)]
     else:
         parts += ["**Number of experts**: not run: compute (pass --experts 1,3,5,7)"]
-    parts += ["**Diffusion head, MLP vs DiT (Table 5)**",
-              md_table(["Head", "Result"], [["MLP (16-block AdaLN)", res["head"]["not_run"]],
-                                            ["DiT", res["head"]["not_run"]]])]  # fmt: skip
+    parts += ["**Diffusion head, MLP vs DiT (Table 5)**", head_markdown(res["head"])]
     return "\n\n".join(parts)

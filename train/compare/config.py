@@ -74,6 +74,20 @@ class EvalAblationsConfig(RgdConfig):
     experts: tuple[int, ...] = Field(
         (1, 3, 5, 7), description="Expert counts of the teacher runs (empty: not run)."
     )
+    head: bool = Field(
+        False, description="Compare the generator's diffusion heads, MLP vs DiT (two trainings)."
+    )
+    language_run: str | None = Field(
+        None,
+        description="Head comparison: a `rgd train all-language` folder whose autoencoder, "
+        "evaluator and generator config are reused (unset: quick ones made here).",
+    )
+    head_steps: int = Field(1000, ge=1, description="Head comparison: steps per generator.")
+    dit_depth: int = Field(4, ge=1, le=64, description="Head comparison: DiT blocks.")
+    head_replications: int = Field(
+        3, ge=1, description="Head comparison: evaluation replications per generator."
+    )
+    head_threads: int = Field(2, ge=1, le=64, description="Head comparison: torch threads.")
     quick: bool = Field(
         False, description="Quick mode: untrained artifacts and data where none are given."
     )
