@@ -86,6 +86,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--soak-minutes", type=float, default=30.0)
     ap.add_argument("--fuzz-examples", type=int, default=5000)
+    ap.add_argument(
+        "--soak-rt-priority",
+        type=int,
+        default=None,
+        help="Run the soak's daemon and sim at SCHED_FIFO with this priority (the robot's "
+        "configuration; default: normal scheduling)",
+    )
     ap.add_argument("--out", default="docs/reliability_results.md")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -96,6 +103,7 @@ def main() -> None:
             "RGD_SOAK_MINUTES": str(a.soak_minutes),
             "RGD_FUZZ_EXAMPLES": str(a.fuzz_examples),
             "RGD_SOAK_JSON": str(Path(tmp) / "soak.json"),
+            "RGD_SOAK_RT_PRIORITY": str(a.soak_rt_priority or ""),
         }
         t0 = time.monotonic()
         r = subprocess.run(
@@ -121,7 +129,9 @@ def main() -> None:
     summary = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else "no output"
     lines = [
         f"Produced by `python bench/reliability_report.py --soak-minutes {a.soak_minutes:g} "
-        f"--fuzz-examples {a.fuzz_examples}` at commit `{_commit()}` on {_machine()}, "
+        f"--fuzz-examples {a.fuzz_examples}"
+        + (f" --soak-rt-priority {a.soak_rt_priority}" if a.soak_rt_priority else "")
+        + f"` at commit `{_commit()}` on {_machine()}, "
         f"{time.strftime('%Y-%m-%d')}; pytest: {summary} ({wall / 60:.1f} min).",
         "",
         "| case | observed outcome | time to outcome |",

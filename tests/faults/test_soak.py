@@ -17,14 +17,21 @@ pytestmark = [pytest.mark.lcm, pytest.mark.faults]
 
 def test_soak(lcm_netns, random_artifacts):
     minutes = float(os.environ.get("RGD_SOAK_MINUTES", "2"))
+    rt = int(os.environ["RGD_SOAK_RT_PRIORITY"]) if os.environ.get("RGD_SOAK_RT_PRIORITY") else None
     r = run_soak(
-        SoakConfig(minutes=minutes, artifacts=random_artifacts, gantry=True, lcm_url=lcm_netns),
+        SoakConfig(
+            minutes=minutes,
+            artifacts=random_artifacts,
+            gantry=True,
+            lcm_url=lcm_netns,
+            rt_priority=rt,
+        ),
         echo=lambda m: None,
     )
     with_stall = r["faults_with_machine_stall"] or [False] * len(r["faults"])
     ours = [f for f, hit in zip(r["faults"], with_stall, strict=True) if not hit]
     record(
-        f"soak {minutes:g} min",
+        f"soak {minutes:g} min" + (f", --rt-priority {rt}" if rt else ""),
         f"{r['prompts_ok']} prompts finished, faults {r['faults']} "
         f"({len(r['faults']) - len(ours)} with a machine stall), "
         f"RSS growth {r['rss_growth_pct']:.1f}%, {r['missed_deadlines']} missed deadlines, "
