@@ -74,7 +74,8 @@ def run_soak(cfg: SoakConfig, echo=print) -> dict:
     cfg = cfg.model_copy(update={"artifacts": artifacts, "gantry": gantry})
     with MachineWitness() as machine:
         rep = _soak(cfg, stack_args(gantry, cfg.rt_priority), echo)
-    return {**rep, **_attribute(rep.pop("_fault_mono"), rep.pop("_ticks"), machine)}
+    fault_mono, ticks = rep.pop("_fault_mono"), rep.pop("_ticks")  # internal, not reported
+    return {**rep, **_attribute(fault_mono, ticks, machine)}
 
 
 def _attribute(fault_mono: list[float], ticks: dict, machine: MachineWitness) -> dict:

@@ -38,8 +38,10 @@ def test_soak(lcm_netns, random_artifacts):
         f"jitter p99 {r['jitter_p99_ms']} ms, {r['late_wakeups']} late wake-ups "
         f"({r['late_wakeups_with_machine_stall']} with a machine stall)",
     )
+    text = json.dumps(r, indent=1)  # what `rgd soak --json` writes: plain JSON, nothing internal
+    assert not [k for k in r if k.startswith("_")]
     if out := os.environ.get("RGD_SOAK_JSON"):
-        Path(out).write_text(json.dumps(r, indent=1))
+        Path(out).write_text(text)
     # a fault that the independent probe saw the machine cause too is the safety layer doing
     # its job on a host that missed real time; any other fault is ours
     assert ours == [], (ours, r["stalls"], r["machine"])
@@ -49,3 +51,22 @@ def test_soak(lcm_netns, random_artifacts):
     assert r["prompts_ok"] >= 0.8 * r["prompts_sent"]
     assert r["rss_growth_pct"] < 5.0
     assert r["ticks"] >= 0.95 * minutes * 60 * 50
+
+
+def test_soak_cli_writes_the_acceptance_json(lcm_netns, random_artifacts, tmp_path):
+    """`rgd soak --minutes M --json out.json` (issue 9's acceptance command), a short run."""
+    import subprocess
+
+    from tests.conftest import rgd_exe
+
+    out = tmp_path / "soak.json"
+    r = subprocess.run(
+        [*rgd_exe(), "soak", "--minutes", "0.25", "--artifacts", random_artifacts, "--gantry",
+         "--lcm-url", lcm_netns, "--json", str(out)],
+        capture_output=True, text=True, timeout=180,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads(out.read_text())
+    for k in ("missed_deadlines", "rss_growth_pct", "faults", "prompts_ok", "prompts_rejected"):
+        assert k in res, k
+    assert res["prompts_ok"] >= 1 and isinstance(res["faults"], list)

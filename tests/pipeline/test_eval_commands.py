@@ -146,4 +146,4 @@ def test_head_comparison_trains_both_heads_and_tabulates_them(tmp_path):
         assert 0.0 <= r["r_precision_top3"] <= 1.0 and r["fid"] >= 0.0
     assert res["rows"]["dit"]["depth"] == cfg.dit_depth
     md = head_markdown(res)
-    assert "DiT" in md and "Ground truth" in md and md.count("\n") == 4
+    assert "DiT" in md and "Ground truth" in md and md.count("\n") == 4 and "motions/s" in md

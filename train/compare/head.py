@@ -100,6 +100,7 @@ def _row(kind: str, gcfg, train_res: dict, wall: float, res: dict) -> dict:
     g = res["generator"]
     return {
         "head": kind, "depth": gcfg.net.head_depth, "width": gcfg.net.head_width,
+        "patches": gcfg.net.head_patches if kind == "dit" else None,
         "head_params": sum(p.numel() for p in gen.head.parameters()),
         "train_wall_s": round(wall, 1), "steps": train_res["step"],
         "train_samples_per_s": (train_res.get("last") or {}).get("perf/train_samples_per_s"),
@@ -116,10 +117,14 @@ def head_markdown(head: dict) -> str:
     names = {"mlp": "MLP (residual AdaLN)", "dit": "DiT (AdaLN-Zero, patches)"}
     gt = head["ground_truth"]
     rows = [["Ground truth", "", "", "", gt["r_precision_top1"], gt["r_precision_top3"],
-             gt["fid"], gt["mm_dist"], gt["diversity"], ""]]  # fmt: skip
+             gt["fid"], gt["mm_dist"], gt["diversity"], "", ""]]  # fmt: skip
     for k, r in head["rows"].items():
-        rows.append([names[k], f"{r['depth']} x {r['width']}", r["head_params"], r["steps"],
+        shape = f"{r['depth']} x {r['width']}"
+        if r.get("patches"):
+            shape += f", {r['patches']} patches"
+        rows.append([names[k], shape, r["head_params"], r["steps"],
                      r["r_precision_top1"], r["r_precision_top3"], r["fid"], r["mm_dist"],
-                     r["diversity"], r["train_wall_s"]])  # fmt: skip
+                     r["diversity"], r["train_wall_s"], r["generate_samples_per_s"]])  # fmt: skip
     return md_table(["Head", "Blocks x width", "Head params", "Steps", "R@1 ↑", "R@3 ↑",
-                     "FID ↓", "MM-Dist ↓", "Diversity", "Train wall [s]"], rows)  # fmt: skip
+                     "FID ↓", "MM-Dist ↓", "Diversity", "Train wall [s]",
+                     "Sampling [motions/s]"], rows)  # fmt: skip
