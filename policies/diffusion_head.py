@@ -240,16 +240,15 @@ class DiTHead(DiffusionHead):
     """``DiffusionHead`` with a DiT over ``patches`` pieces of the token as its network."""
 
     def __init__(self, token_dim: int, cond_dim: int, patches: int = 8, heads: int = 4, **kw):
-        if token_dim % patches:
-            raise ValueError(f"token_dim {token_dim} not divisible into {patches} patches")
-        width = kw.get("width", 256)
-        if width % heads:
-            raise ValueError(f"head width {width} not divisible by {heads} attention heads")
-        self._shape = (patches, heads)
+        self._shape = (patches, heads)  # read by _build, which the base __init__ calls
         super().__init__(token_dim, cond_dim, **kw)
 
     def _build(self, token_dim: int, width: int, depth: int) -> int:
         patches, heads = self._shape
+        if token_dim % patches:
+            raise ValueError(f"token_dim {token_dim} not divisible into {patches} patches")
+        if width % heads:
+            raise ValueError(f"head width {width} not divisible by {heads} attention heads")
         self.patches = patches
         self.x_in = nn.Linear(token_dim // patches, width)
         self.pos = nn.Parameter(torch.randn(patches, width) * 0.02)

@@ -44,9 +44,7 @@ def exclude_fields(text: str | None) -> dict:
 
 def resume_mismatch(saved: dict, fields: dict) -> str | None:
     """Why a ``--resume`` cannot take ``fields`` that differ from the saved run's config."""
-    diff = [k for k in ("exclude_families",)
-            if k in fields and tuple(fields[k]) != tuple(saved.get(k, ()))]  # fmt: skip
-    if not diff:
+    k = "exclude_families"
+    if k not in fields or tuple(fields[k]) == tuple(saved.get(k, ())):
         return None
-    k = diff[0]
     return f"the run was trained with {k}={list(saved.get(k, ()))}, not {list(fields[k])}"

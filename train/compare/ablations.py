@@ -249,7 +249,7 @@ def markdown(res: dict) -> str:
     gen_rows = []
     for k, g in res["generalization"].items():
         s, h = g["seen"], g["heldout"]
-        saw = g.get("saw_heldout", list(TRAINED_PARTS))
+        saw = g["saw_heldout"]
         unseen = "yes" if not saw else f"no ({', '.join(saw)} saw them)"
         gen_rows.append([names[k], unseen, s["clips"], s["success"], s["e_mpkpe"], h["clips"],
                          h["success"], h["e_mpkpe"]])  # fmt: skip

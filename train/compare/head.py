@@ -49,8 +49,8 @@ def _generator_config(kind: str, base, out: Path, cfg: EvalAblationsConfig, **pa
     d["net"]["head_kind"] = kind
     if kind == "dit":
         d["net"]["head_depth"] = cfg.dit_depth
-    d.update(out=str(out), steps=cfg.head_steps, seed=cfg.seed)
-    d.update(warmup_steps=min(d["warmup_steps"], max(1, cfg.head_steps // 10)),
+    d.update(out=str(out), steps=cfg.head_steps, seed=cfg.seed,
+             warmup_steps=min(d["warmup_steps"], max(1, cfg.head_steps // 10)),
              checkpoint_every=cfg.head_steps, val_every=0, **paths)  # fmt: skip
     return type(base).model_validate(d)
 

@@ -19,7 +19,7 @@ from pydantic import Field, model_validator
 
 from policies.config import AutoencoderConfig, GeneratorConfig
 from rgd.config import RgdConfig, preset, register_preset
-from train.data.heldout import ExcludeFamilies
+from train.data.heldout import ExcludeFamilies, FamilyName
 
 # fields that may differ between a checkpoint's config and the run resuming it: they change
 # how long or how visibly a run goes, never what a step computes
@@ -184,7 +184,7 @@ class AllLanguageConfig(RgdConfig):
     replications: int | None = Field(None, ge=1, description="Eval replications (preset's).")
     render: int = Field(0, ge=0, description="Gallery MP4s written by the evaluation.")
     threads: int = Field(1, ge=1, le=64, description="Torch intra-op threads.")
-    exclude_families: tuple[str, ...] = Field(
+    exclude_families: tuple[FamilyName, ...] = Field(
         (),
         description="Motion families the autoencoder and generator never see (held-out "
         "generalization); the evaluator, the instrument, is trained on every family.",

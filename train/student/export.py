@@ -56,7 +56,7 @@ def export_student(
     run_dir: str | Path, out: str | Path | None = None, name: str | None = None
 ) -> Path:
     """Write ``out`` (default ``RUN/artifact``) from ``RUN/student.pt``; returns it."""
-    from train.language.models import load_autoencoder, load_generator, read_model
+    from train.language.models import build_autoencoder, load_generator, read_model
 
     run = Path(run_dir)
     student, blob = load_student(run / STUDENT_FILE)
@@ -66,16 +66,17 @@ def export_student(
         "student": tc, "iteration": blob["iteration"], "teacher": tc["teacher"],
         "latent_sources": blob.get("latent_sources"), "autoencoder_run": tc["autoencoder"],
     }  # fmt: skip
+    ae_state = read_model(tc["autoencoder"], "autoencoder")
     held = {"student": list(tc.get("exclude_families", [])),
             "teacher": teacher_excluded_families(tc["teacher"]),
-            "autoencoder": _excluded(read_model(tc["autoencoder"], "autoencoder"))}  # fmt: skip
+            "autoencoder": _excluded(ae_state)}  # fmt: skip
     if tc.get("generator"):
         gen, ae, st = load_generator(tc["generator"])
         training.update(generator=tc["generator"], generator_step=st.get("step"))
         held["generator"] = _excluded(st)
     else:
         gen = random_modules("default", seed=0)[1]
-        ae, _ = load_autoencoder(tc["autoencoder"])
+        ae = build_autoencoder(ae_state)
         training["generator"] = PLACEHOLDER_GENERATOR
     training["excluded_families"] = held
     art = Path(out) if out is not None else run / "artifact"
