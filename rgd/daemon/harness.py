@@ -79,12 +79,15 @@ class DaemonProcess:
         self.stop()
 
     def wait_state(self, name: str, timeout: float = 60.0) -> None:
-        """Block until the daemon reports ``name`` (raises with the daemon's stderr if not)."""
-        ok = self.client.spin_until(
-            lambda: bool(self.client.statuses) and self.client.statuses[-1].state_name == name,
-            timeout,
-        )
-        if not ok:
+        """Block until the daemon reports ``name`` (raises with the daemon's stderr if not).
+        DAMP latches until a reset, so waiting for another state gives up there at once."""
+
+        def settled() -> bool:
+            now = self.client.statuses[-1].state_name if self.client.statuses else None
+            return now == name or now == "DAMP"
+
+        self.client.spin_until(settled, timeout)
+        if not (self.client.statuses and self.client.statuses[-1].state_name == name):
             if self.proc.poll() is not None:
                 self._reader.join(timeout=5)
                 err = "".join(self._err)

@@ -90,6 +90,18 @@ def test_residual_targets_are_reference_plus_scaled_action(lib):
     home.close()
 
 
+def test_effort_action_scale_gives_each_joint_a_quarter_of_its_torque_in_position(lib):
+    """mjlab's unit: one unit of action moves the target by 0.25 effort/kp, so a unit step
+    asks the PD for a quarter of the joint's effort limit."""
+    env = make(lib, num_envs=1, residual=False, action_scale="effort")
+    small = np.full((1, 23), 0.1)  # inside every joint range from home
+    step = env.teacher_targets(small)[0] - G1.home_q
+    np.testing.assert_allclose(G1.kp * step / 0.1, 0.25 * G1.effort_limit)
+    knee, hip = G1.joint_index("left_knee_joint"), G1.joint_index("left_hip_pitch_joint")
+    assert step[hip] > step[knee]  # low-gain joints get more authority per unit
+    env.close()
+
+
 def test_episode_truncates_at_the_clip_end(lib):
     env = make(lib, num_envs=1)
     n = int(lib.length[0])

@@ -15,6 +15,7 @@ import lcm_types as T
 from rgd import protocol
 from rgd.daemon.harness import DaemonProcess
 from rgd.lcm_codec import try_decode
+from rgd.machine_probe import MachineWitness
 from tests.lcm_helpers import Peer
 
 ROBOT_URL = "udpm://239.255.76.67:7667?ttl=0"
@@ -61,6 +62,7 @@ class Rig:
         log_dir: Path | None = None,
         serve_prefix: tuple[str, ...] = (),
         serve_args: tuple[str, ...] = (),
+        machine: MachineWitness | None = None,
     ):
         self.artifacts = artifacts
         self.sim_args = (*SIM_ARGS, *sim_args)
@@ -72,6 +74,8 @@ class Rig:
         self.sim: subprocess.Popen | None = None
         self.netem: subprocess.Popen | None = None
         self.daemon: DaemonProcess | None = None
+        self.machine = machine
+        self.startup_faults: list[tuple[float, float, T.status_t]] = []
 
     def start_sim(self) -> None:
         self.sim = subprocess.Popen(
@@ -112,10 +116,26 @@ class Rig:
         if self.serve_prefix:
             self.daemon.args = [*self.serve_prefix, *self.daemon.args]
         self.daemon.__enter__()
-        self.daemon.wait_state("IDLE", timeout=120)
+        self._wait_idle()
         if self.netem is not None:  # impairments start once the system is up
             self.netem.send_signal(signal.SIGUSR1)
         return self
+
+    def _wait_idle(self) -> None:
+        """Wait for IDLE. Under a witness, a fault on the way there (a host freeze can age the
+        state past its limit) is reset once and kept in ``startup_faults``: the test checks it
+        against the probes afterwards. Without a witness it fails the start."""
+        t0 = time.monotonic()
+        try:
+            self.daemon.wait_state("IDLE", timeout=120)
+            return
+        except TimeoutError:
+            s = self.client.statuses[-1]
+            if self.machine is None or s.state != T.status_t.DAMP:
+                raise
+        self.startup_faults.append((t0, time.monotonic(), s))
+        self.client.control(T.control_t.RESET, lambda s: s.state != T.status_t.DAMP)
+        self.daemon.wait_state("IDLE", timeout=30)
 
     def __exit__(self, *exc) -> None:
         if self.daemon is not None and self.daemon.proc is not None:

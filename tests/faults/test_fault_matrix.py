@@ -25,11 +25,17 @@ def is_damp(s) -> bool:
     return s.state == DAMP
 
 
-def only_a_machine_stall(s, machine: MachineWitness, t0: float, t1: float) -> None:
-    """A fault in [t0, t1] where none is expected passes only as the safety layer's answer to
-    a host freeze that the independent probes saw too (``rgd.machine_probe``)."""
-    if s is None:
-        return
+def only_a_machine_stall(s, machine: MachineWitness, t0: float, t1: float, rig: Rig) -> None:
+    """A fault in [t0, t1] where none is expected, or one on the rig's way to IDLE, passes only
+    as the safety layer's answer to a host freeze that the independent probes saw too
+    (``rgd.machine_probe``)."""
+    for a, b, f in rig.startup_faults:
+        _machine_stall_explains(f, machine, a, b)
+    if s is not None:
+        _machine_stall_explains(s, machine, t0, t1)
+
+
+def _machine_stall_explains(s, machine: MachineWitness, t0: float, t1: float) -> None:
     assert s.fault_reason.startswith(("stale state", "watchdog", "robot motors in damping")), (
         s.fault_reason
     )
@@ -112,8 +118,8 @@ LOSS = [("cmd", 0.05), ("cmd", 0.2), ("cmd", 0.5), ("state", 0.05), ("state", 0.
 def test_packet_loss(lcm_netns, random_artifacts, where, p):
     arg = "--drop-cmd" if where == "cmd" else "--drop-state"
     hold_s = 8.0
-    rig = Rig(random_artifacts, netem=(arg, str(p), "--seed", "1"))
-    with MachineWitness() as machine, rig:
+    machine = MachineWitness()
+    with machine, Rig(random_artifacts, netem=(arg, str(p), "--seed", "1"), machine=machine) as rig:
         t0 = time.monotonic()
         s = rig.wait_status(is_damp, hold_s)
         dt = time.monotonic() - t0
@@ -123,8 +129,8 @@ def test_packet_loss(lcm_netns, random_artifacts, where, p):
     else:
         record(f"{int(p * 100)}% loss on {where}", f"DAMP ({s.fault_reason})", dt)
         assert s.fault_reason, "damping without a reason"
-    if p <= 0.05 or where == "state":  # tolerated: no fault of ours
-        only_a_machine_stall(s, machine, t0, t0 + dt)
+    tolerated = p <= 0.05 or where == "state"  # a fault here is not ours
+    only_a_machine_stall(s if tolerated else None, machine, t0, t0 + dt, rig)
     if where == "cmd" and p >= 0.5:
         assert s is not None and "motors in damping" in s.fault_reason
 
@@ -153,8 +159,9 @@ def test_daemon_stall_200ms_watchdog(lcm_netns, random_artifacts):
 
 @pytest.mark.parametrize("jump_s", [3600.0, -3600.0], ids=["forward_1h", "back_1h"])
 def test_sender_clock_jump(lcm_netns, random_artifacts, jump_s):
-    rig = Rig(random_artifacts, netem=("--clock-jump-at", "0", "--clock-jump", str(jump_s)))
-    with MachineWitness() as machine, rig:
+    machine = MachineWitness()
+    netem = ("--clock-jump-at", "0", "--clock-jump", str(jump_s))
+    with machine, Rig(random_artifacts, netem=netem, machine=machine) as rig:
         t0 = time.monotonic()
         s = rig.wait_status(is_damp, 5)
         final = rig.status()
@@ -163,13 +170,13 @@ def test_sender_clock_jump(lcm_netns, random_artifacts, jump_s):
         f"robot clock jump {jump_s:+.0f} s",
         f"no effect ({final.state_name})" if s is None else f"DAMP ({s.fault_reason})",
     )
-    only_a_machine_stall(s, machine, t0, t1)
+    only_a_machine_stall(s, machine, t0, t1, rig)
     assert s is not None or final.state_name == "IDLE"
     assert final.state_age_ms < 3 * TICK * 1e3  # ages come from arrival time, not sender clock
 
 
 def test_second_daemon_refused(lcm_netns, random_artifacts):
-    with MachineWitness() as machine, Rig(random_artifacts) as rig:
+    with MachineWitness() as machine, Rig(random_artifacts, machine=machine) as rig:
         ours = {c.source_id for _, c in rig.lowcmds()}
         t0 = time.monotonic()
         r = subprocess.run(
@@ -185,8 +192,8 @@ def test_second_daemon_refused(lcm_netns, random_artifacts):
     record("second daemon on the same URL", "refused at start (exit 1)", dt)
     assert r.returncode == 1 and "another controller" in r.stderr
     assert len(ours) == 1 and sources == ours, "the refused daemon put commands on the wire"
-    if s.state_name != "IDLE":  # only a host freeze may take the first one down meanwhile
-        only_a_machine_stall(s, machine, t0, t1)
+    # only a host freeze may take the first one down meanwhile
+    only_a_machine_stall(None if s.state_name == "IDLE" else s, machine, t0, t1, rig)
 
 
 def test_artifact_swapped_on_disk(lcm_netns, random_artifacts, tmp_path):
@@ -279,11 +286,34 @@ def test_cpu_contention(lcm_netns, random_artifacts):
 def test_cpu_contention_realtime(lcm_netns, random_artifacts):
     """As a robot runs it: daemon and sim at SCHED_FIFO keep their rate beside the hogs."""
     rt = ("--rt-priority", "50")
-    with MachineWitness() as machine, Rig(random_artifacts, sim_args=rt, serve_args=rt) as rig:
+    with (
+        MachineWitness() as machine,
+        Rig(random_artifacts, sim_args=rt, serve_args=rt, machine=machine) as rig,
+    ):
         t0 = time.monotonic()
         s, before, after = _contended(rig)
         t1 = time.monotonic()
     record("CPU contention, --rt-priority 50", _contention_outcome(s, before, after))
-    only_a_machine_stall(s, machine, t0, t1)
+    only_a_machine_stall(s, machine, t0, t1, rig)
     if s is None:
         assert after.loop_rate_hz == pytest.approx(50.0, abs=1.5)
+
+
+def _stale(ms: int) -> T.status_t:
+    s = T.status_t()
+    s.state, s.state_name, s.fault_reason = DAMP, "DAMP", f"stale state ({ms} ms old)"
+    return s
+
+
+@pytest.mark.parametrize("gaps,explained", [([], False), ([[10.4, 0.08]], True)])
+def test_a_start_up_fault_passes_only_with_a_witnessed_stall(gaps, explained):
+    """The rig's reset-once on the way to IDLE hides nothing: the test still has to explain it."""
+    machine = MachineWitness()
+    machine.result = {"gaps": gaps}
+    rig = Rig("unused", machine=machine)
+    rig.startup_faults.append((10.0, 11.0, _stale(63)))
+    if explained:
+        only_a_machine_stall(None, machine, 20.0, 21.0, rig)
+    else:
+        with pytest.raises(AssertionError, match="no machine stall"):
+            only_a_machine_stall(None, machine, 20.0, 21.0, rig)

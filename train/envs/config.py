@@ -137,6 +137,12 @@ class TrackingEnvConfig(RgdConfig):
         description="Actions are offsets around the next reference joint positions "
         "(q_des = q_ref + 0.25 a) instead of around home (q_des = home + 0.25 a).",
     )
+    action_scale: Literal["uniform", "effort"] = Field(
+        "uniform",
+        description="Teacher action unit: uniform = 0.25 rad on every joint (the student's "
+        "unit); effort = 0.25 x effort limit / kp per joint (mjlab's), about 2x at the hips "
+        "and ankles, where the low gains need the authority.",
+    )
     action_clip: float = Field(10.0, gt=0.0, description="Clip actions to +-this [-].")
     proprio_history: int = Field(5, ge=1, le=10, description="Proprio steps the teacher sees.")
     max_episode_s: float = Field(20.0, gt=0.0, description="Episode cap [s].")

@@ -53,6 +53,13 @@ class StepResult:
     episodes: list[dict] = field(default_factory=list)  # finished episodes' summaries
 
 
+def teacher_action_scale(kind: str) -> np.ndarray:
+    """(23,) radians per unit of teacher action (``TrackingEnvConfig.action_scale``)."""
+    if kind == "effort":
+        return ACTION_SCALE * G1.effort_limit / G1.kp
+    return np.full(G1.num_joints, ACTION_SCALE)
+
+
 class TrackingEnv:
     """Batched motion-tracking environment (see the module docstring)."""
 
@@ -73,6 +80,7 @@ class TrackingEnv:
         self.curriculum = TerminationCurriculum(cfg.termination)
         self.hist = ob.BatchHistory(n)
         nj = G1.num_joints
+        self.action_scale = teacher_action_scale(cfg.action_scale)
         self.clip = np.zeros(n, dtype=np.int64)
         self.frame = np.zeros(n, dtype=np.int64)
         self.steps = np.zeros(n, dtype=np.int64)
@@ -210,7 +218,7 @@ class TrackingEnv:
         """Absolute joint targets (N, 23) the teacher's action means (DAgger labels)."""
         a = np.clip(action, -self.cfg.action_clip, self.cfg.action_clip)
         base = self.ref(1)["q"] if self.cfg.residual else G1.home_q
-        return np.clip(base + ACTION_SCALE * a, G1.q_lower, G1.q_upper)
+        return np.clip(base + self.action_scale * a, G1.q_lower, G1.q_upper)
 
     def step(self, action: np.ndarray) -> StepResult:
         """One 50 Hz step with the teacher's action (raw policy output)."""
