@@ -146,6 +146,7 @@ class G1SimBatch:
         )
         self.ticks[i] = 0
         self.links[i] = _Link()
+        d.xfrc_applied[:] = 0.0
         if hold is not None:
             self._write_pd(i, hold)
             self.motor_mode[i] = _DAMPING if hold.damping else _NORMAL
@@ -205,6 +206,18 @@ class G1SimBatch:
         t = float(self.datas[i].time) if at_time is None else at_time
         link.pushes.append((t, np.asarray(dv, dtype=np.float64)))
         link.pushes.sort(key=lambda p: p[0])
+
+    def set_root_wrench(self, wrench: np.ndarray) -> None:
+        """(N, 6) world force and torque on each env's pelvis, held until changed (a training
+        hook, as ``push``: ``rgd sim`` has no such force)."""
+        b = self.idx.root_body_id
+        for d, w in zip(self.datas, wrench, strict=True):
+            d.xfrc_applied[b] = w
+
+    def root_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 7) free-joint qpos and (N, 6) qvel of every env, now."""
+        return (np.stack([d.qpos[0:7] for d in self.datas]),
+                np.stack([d.qvel[0:6] for d in self.datas]))  # fmt: skip
 
     # ------------------------------------------------------------------ stepping
     def _apply_due(self, i: int) -> None:

@@ -54,6 +54,29 @@ class TerminationConfig(RgdConfig):
         return self
 
 
+class AssistConfig(RgdConfig):
+    """The guide (``train.envs.assist``): a spring-damper wrench on the pelvis towards the
+    reference root, at a strength the curriculum takes from ``start`` to 0. Training only:
+    evaluation and the student never have it."""
+
+    enabled: bool = Field(False, description="Guide the pelvis early in training.")
+    k_pos: float = Field(2000.0, ge=0.0, description="Position stiffness at strength 1 [N/m].")
+    d_pos: float = Field(200.0, ge=0.0, description="Velocity damping at strength 1 [N s/m].")
+    k_rot: float = Field(300.0, ge=0.0, description="Orientation stiffness [N m/rad].")
+    d_rot: float = Field(30.0, ge=0.0, description="Angular damping [N m s/rad].")
+    start: float = Field(1.0, ge=0.0, le=1.0, description="Initial strength [-].")
+    schedule: Literal["linear", "adaptive", "fixed"] = Field(
+        "adaptive",
+        description="linear: to 0 over anneal_iters; adaptive: - step after an iteration "
+        "whose failure rate is below target_fail, + step above 2x target; fixed.",
+    )
+    anneal_iters: int = Field(1000, ge=1, description="linear: iterations to 0.")
+    step: float = Field(0.01, gt=0.0, le=1.0, description="adaptive: change per step [-].")
+    target_fail: float = Field(
+        0.2, gt=0.0, lt=1.0, description="adaptive: failures per episode that allow weakening."
+    )
+
+
 class DRConfig(RgdConfig):
     """Domain randomization (DESIGN.md): per episode friction and P gain, per command delay,
     periodic pushes."""
@@ -157,5 +180,8 @@ class TrackingEnvConfig(RgdConfig):
         default_factory=TerminationConfig, description="Termination curriculum."
     )
     dr: DRConfig = Field(default_factory=DRConfig, description="Domain randomization.")
+    assist: AssistConfig = Field(
+        default_factory=AssistConfig, description="Guide curriculum (training only)."
+    )
     rewards: RewardConfig = Field(default_factory=RewardConfig, description="Reward table.")
     seed: int = Field(0, ge=0, description="Seed of resets, randomization and latency.")

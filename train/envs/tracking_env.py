@@ -22,9 +22,10 @@ from sim.batch import G1SimBatch, PDCommand
 from sim.g1_facts import G1
 from train.envs import observations as ob
 from train.envs import rewards as rw
+from train.envs.assist import guide_wrench
 from train.envs.cas import CausalAdaptiveSampler
 from train.envs.config import REWARD_TERMS, TrackingEnvConfig
-from train.envs.curriculum import TerminationCurriculum
+from train.envs.curriculum import AssistCurriculum, TerminationCurriculum
 from train.envs.motion_lib import MotionLibrary
 
 
@@ -78,6 +79,7 @@ class TrackingEnv:
         self.rng = np.random.default_rng(seed + 7)
         self.cas = CausalAdaptiveSampler(motions.length, cfg.cas, cfg.min_start_frames_left)
         self.curriculum = TerminationCurriculum(cfg.termination)
+        self.assist = AssistCurriculum(cfg.assist)
         self.hist = ob.BatchHistory(n)
         nj = G1.num_joints
         self.action_scale = teacher_action_scale(cfg.action_scale)
@@ -241,6 +243,7 @@ class TrackingEnv:
         self.q_des[:] = q_des
         self.batch.submit_positions(q_des)
         self._pushes()
+        self._guide()
         self.batch.step(self.ticks)
         self.frame += 1
         self.steps += 1
@@ -262,6 +265,16 @@ class TrackingEnv:
         touchdown = contact & ~self.in_contact
         self.air_time += self.dt * ~contact
         return contact, touchdown
+
+    def _guide(self) -> None:
+        """The guide's wrench for this control step (held through its low-level ticks)."""
+        if self.assist.scale > 0.0:
+            qpos, qvel = self.batch.root_state()
+            self.batch.set_root_wrench(
+                guide_wrench(qpos, qvel, self.ref(0), self.cfg.assist, self.assist.scale)
+            )
+        elif self.cfg.assist.enabled:
+            self.batch.set_root_wrench(np.zeros((self.n, 6)))
 
     def _after_step(self, s: dict) -> StepResult:
         ix, n = self.batch.idx, self.n
@@ -332,6 +345,7 @@ class TrackingEnv:
             "rng": self.rng.bit_generator.state,
             "cas": self.cas.state_dict(),
             "curriculum": self.curriculum.state_dict(),
+            "assist": self.assist.state_dict(),
             "batch": self.batch.state_dict(),
         }
 
@@ -345,6 +359,8 @@ class TrackingEnv:
         self.rng.bit_generator.state = s["rng"]
         self.cas.load_state_dict(s["cas"])
         self.curriculum.load_state_dict(s["curriculum"])
+        if "assist" in s:  # checkpoints from before the guide
+            self.assist.load_state_dict(s["assist"])
         self.batch.load_state_dict(s["batch"])
 
     def close(self) -> None:

@@ -20,7 +20,7 @@ import torch
 
 from policies.observation import layout_manifest
 from policies.student import build_student
-from train.envs.config import DRConfig, TerminationConfig, TrackingEnvConfig
+from train.envs.config import AssistConfig, DRConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary, select_motions
 from train.envs.tracking_env import TrackingEnv
 from train.student.config import StudentTrainConfig
@@ -55,6 +55,7 @@ def student_env_config(teacher_env: dict, cfg: StudentTrainConfig) -> TrackingEn
     fields = {**teacher_env, "num_envs": cfg.num_envs, "nthread": cfg.nthread, "seed": cfg.seed}
     thr = cfg.dagger.termination_m
     fields["termination"] = TerminationConfig(start_m=thr, end_m=thr, schedule="fixed").model_dump()
+    fields["assist"] = AssistConfig().model_dump()  # the student learns what it will meet: none
     if not cfg.domain_randomization:
         fields["dr"] = DRConfig(enabled=False).model_dump()
     return TrackingEnvConfig.model_validate(fields)

@@ -16,7 +16,7 @@ import torch
 
 from policies.teacher import TeacherActorCritic
 from sim.config import G1SimConfig
-from train.envs.config import DRConfig, TerminationConfig, TrackingEnvConfig
+from train.envs.config import AssistConfig, DRConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary
 from train.envs.tracking_env import TrackingEnv
 from train.metrics.tracking import ClipMetrics, clip_metrics
@@ -36,6 +36,7 @@ def eval_env_config(cfg: TrackingEnvConfig, num_envs: int) -> TrackingEnvConfig:
             "num_envs": num_envs,
             "sim": sim.model_dump(),
             "dr": DRConfig(enabled=False).model_dump(),
+            "assist": AssistConfig().model_dump(),  # never measured with the guide
             "termination": TerminationConfig(
                 start_m=10.0, end_m=10.0, schedule="fixed", min_height_m=0.0
             ).model_dump(),

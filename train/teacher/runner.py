@@ -197,6 +197,7 @@ class TeacherTrainer:
         )  # fmt: skip
         fail_rate = fails / n_eps if n_eps else None
         thr = env.curriculum.update(fail_rate)
+        assist = env.assist.update(fail_rate)
         out = {"iteration": self.iteration, "stage": self.stage, **stats}
         for k, v in roll["terms"].items():
             out[f"reward/{k}"] = v
@@ -207,6 +208,7 @@ class TeacherTrainer:
             out["episode/length_s"] = len_sum / n_eps * env.dt
             out["episode/fail_rate"] = fail_rate
         out["curriculum/threshold_m"] = thr
+        out["curriculum/assist"] = assist
         out.update({f"cas/{k}": v for k, v in env.cas.stats().items()})
         out["perf/env_steps_per_s"] = steps_sum  # rollout: physics, PD, rewards, obs, policy
         out["perf/iter_steps_per_s"] = n_steps * self.dist.world / t_iter  # with the update
@@ -233,9 +235,11 @@ class TeacherTrainer:
             self.kept = [r["clip"] for r in json.loads(path.read_text())["all"] if r["kept"]]
             self.kept = self.kept or list(self.lib_all.names)
         self.stage = "general"
-        self._rebuild_env(curriculum=self.env.curriculum.state_dict())
+        self._rebuild_env(
+            curriculum=self.env.curriculum.state_dict(), assist=self.env.assist.state_dict()
+        )
 
-    def _rebuild_env(self, curriculum: dict | None = None) -> None:
+    def _rebuild_env(self, curriculum: dict | None = None, assist: dict | None = None) -> None:
         lib = self.lib_all
         if self.stage == "general":
             names = {n: i for i, n in enumerate(self.lib_all.names)}
@@ -245,6 +249,8 @@ class TeacherTrainer:
         self.env = TrackingEnv(self.env_cfg, lib, self.dist.rank)
         if curriculum is not None:
             self.env.curriculum.load_state_dict(curriculum)
+        if assist is not None:
+            self.env.assist.load_state_dict(assist)
 
     def evaluate(self) -> dict | None:
         if self.lib_eval is None or not self.dist.main:
