@@ -37,6 +37,7 @@ from sim.g1_model import (
     lowest_point,
     set_pose,
 )
+from sim.guide import RootGuide
 
 _NORMAL, _DAMPING, _HOLD = int(MotorMode.NORMAL), int(MotorMode.DAMPING), int(MotorMode.HOLD)
 _ZERO = np.zeros(G1.num_joints)
@@ -95,6 +96,7 @@ class G1SimBatch:
         self.motor_mode: list[int] = [_HOLD] * num_envs
         self._pd: list[PDCommand] = [None] * num_envs  # type: ignore[list-item]
         self.links = [_Link() for _ in range(num_envs)]
+        self.guides: list[RootGuide | None] = [None] * num_envs
         self.ticks = np.zeros(num_envs, dtype=np.int64)
         self.nthread = max(1, min(nthread, num_envs))
         self._pool = ThreadPoolExecutor(self.nthread) if self.nthread > 1 else None
@@ -146,6 +148,7 @@ class G1SimBatch:
         )
         self.ticks[i] = 0
         self.links[i] = _Link()
+        self.guides[i] = None
         d.xfrc_applied[:] = 0.0
         if hold is not None:
             self._write_pd(i, hold)
@@ -207,17 +210,14 @@ class G1SimBatch:
         link.pushes.append((t, np.asarray(dv, dtype=np.float64)))
         link.pushes.sort(key=lambda p: p[0])
 
-    def set_root_wrench(self, wrench: np.ndarray) -> None:
-        """(N, 6) world force and torque on each env's pelvis, held until changed (a training
-        hook, as ``push``: ``rgd sim`` has no such force)."""
+    def set_guides(self, guides: list[RootGuide | None]) -> None:
+        """Each env's pelvis guide (None: none), applied at every tick until changed (a
+        training hook, as ``push``: ``rgd sim`` has no such force)."""
         b = self.idx.root_body_id
-        for d, w in zip(self.datas, wrench, strict=True):
-            d.xfrc_applied[b] = w
-
-    def root_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 7) free-joint qpos and (N, 6) qvel of every env, now."""
-        return (np.stack([d.qpos[0:7] for d in self.datas]),
-                np.stack([d.qvel[0:6] for d in self.datas]))  # fmt: skip
+        for i, g in enumerate(guides):
+            self.guides[i] = g
+            if g is None:
+                self.datas[i].xfrc_applied[b] = 0.0
 
     # ------------------------------------------------------------------ stepping
     def _apply_due(self, i: int) -> None:
@@ -248,6 +248,7 @@ class G1SimBatch:
         m, d, link, cfg = self.models[i], self.datas[i], self.links[i], self.cfg
         half, timeout, sub = 0.5 * cfg.tick_dt, cfg.motor_timeout_s, cfg.substeps
         step = mujoco.mj_step
+        guide, root = self.guides[i], d.xfrc_applied[self.idx.root_body_id]
         for _ in range(ticks):
             if link.queue and link.queue[0][0] <= d.time + half:
                 self._apply_due(i)
@@ -256,6 +257,8 @@ class G1SimBatch:
             if link.pushes and link.pushes[0][0] <= d.time:
                 _, dv = link.pushes.pop(0)
                 d.qvel[0 : len(dv)] += dv
+            if guide is not None:
+                guide.wrench(d.qpos, d.qvel, root)
             if sub == 1:
                 step(m, d)
             else:

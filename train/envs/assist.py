@@ -13,26 +13,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim.geometry import quat_conj, quat_log, quat_mul, quat_to_mat, rotate
+from sim.geometry import quat_to_mat, rotate
+from sim.guide import RootGuide
 from train.envs.config import AssistConfig
 
 
-def guide_wrench(
-    root_qpos: np.ndarray,
-    root_qvel: np.ndarray,
-    ref: dict[str, np.ndarray],
-    cfg: AssistConfig,
-    scale: float,
-) -> np.ndarray:
-    """(N, 6) world force and torque on the pelvis. ``root_qpos`` (N, 7) and ``root_qvel``
-    (N, 6) are the free joint's (world position, w-x-y-z quaternion; world linear, body
-    angular velocity); ``ref`` the reference at the same frame (``TrackingEnv.ref``)."""
-    pos, quat = root_qpos[:, 0:3], root_qpos[:, 3:7]
-    force = cfg.k_pos * (ref["root_pos"] - pos) + cfg.d_pos * (
-        ref["root_lin_vel"] - root_qvel[:, 0:3]
-    )
-    r, r_ref = quat_to_mat(quat), quat_to_mat(ref["root_quat"])
-    err = rotate(r, quat_log(quat_mul(quat_conj(quat), ref["root_quat"])))  # world frame
-    ang_vel = rotate(r_ref, ref["root_ang_vel"]) - rotate(r, root_qvel[:, 3:6])
-    torque = cfg.k_rot * err + cfg.d_rot * ang_vel
-    return scale * np.concatenate([force, torque], axis=1)
+def reference_guides(
+    ref: dict[str, np.ndarray], cfg: AssistConfig, scale: float
+) -> list[RootGuide]:
+    """One guide per env towards the reference root at ``ref`` (``TrackingEnv.ref``), at
+    ``scale`` times the configured stiffness and damping."""
+    ang_vel = rotate(quat_to_mat(ref["root_quat"]), ref["root_ang_vel"])  # body -> world
+    gains = [scale * g for g in (cfg.k_pos, cfg.d_pos, cfg.k_rot, cfg.d_rot)]
+    rows = zip(ref["root_pos"], ref["root_quat"], ref["root_lin_vel"], ang_vel, strict=True)
+    return [RootGuide(p, q, v, w, *gains) for p, q, v, w in rows]

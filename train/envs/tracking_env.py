@@ -22,7 +22,7 @@ from sim.batch import G1SimBatch, PDCommand
 from sim.g1_facts import G1
 from train.envs import observations as ob
 from train.envs import rewards as rw
-from train.envs.assist import guide_wrench
+from train.envs.assist import reference_guides
 from train.envs.cas import CausalAdaptiveSampler
 from train.envs.config import REWARD_TERMS, TrackingEnvConfig
 from train.envs.curriculum import AssistCurriculum, TerminationCurriculum
@@ -267,14 +267,11 @@ class TrackingEnv:
         return contact, touchdown
 
     def _guide(self) -> None:
-        """The guide's wrench for this control step (held through its low-level ticks)."""
+        """This control step's guides (their targets held through its low-level ticks)."""
         if self.assist.scale > 0.0:
-            qpos, qvel = self.batch.root_state()
-            self.batch.set_root_wrench(
-                guide_wrench(qpos, qvel, self.ref(0), self.cfg.assist, self.assist.scale)
-            )
+            self.batch.set_guides(reference_guides(self.ref(0), self.cfg.assist, self.assist.scale))
         elif self.cfg.assist.enabled:
-            self.batch.set_root_wrench(np.zeros((self.n, 6)))
+            self.batch.set_guides([None] * self.n)
 
     def _after_step(self, s: dict) -> StepResult:
         ix, n = self.batch.idx, self.n
