@@ -84,7 +84,8 @@ def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_p
     assert list((tmp_path / "tb").iterdir())
     from train.teacher.curves import load_rows, plot, table
 
-    assert plot(tmp_path).stat().st_size > 1000
+    assert plot([tmp_path]).stat().st_size > 1000
+    assert plot([tmp_path, tmp_path], tmp_path / "cmp.png").stat().st_size > 1000
     assert table(load_rows(tmp_path), every=2).count("\n") == 2
 
 

@@ -4,9 +4,11 @@
   4 mini-batches, value coefficient 1, AdamW at a fixed 1e-4) and the paper-sized MoE.
 * ``default``: what learns on 2 CPU cores within a session: the same objective, a smaller
   MoE (5 experts of [128, 128, 64]: the PPO update of [256, 128, 64] experts cost as much CPU
-  as the physics of its samples), residual actions, a KL-adaptive actor lr (from 1e-4), the
-  critic on a fixed 3e-4 and no value clipping (value clipping at 0.2 holds the critic back
-  for hundreds of iterations when returns are tens).
+  as the physics of its samples), residual actions in mjlab's per-joint unit (0.25 effort /
+  kp), one mini-batch per pass (2 048 samples; with four of 512 the KL-adaptive lr sat at its
+  1e-5 floor), a KL-adaptive actor lr (from 1e-4), the critic on a fixed 3e-4 and no value
+  clipping (value clipping at 0.2 holds the critic back for hundreds of iterations when
+  returns are tens).
 * ``quick``: seconds, for CI and smoke runs.
 """
 
@@ -134,6 +136,7 @@ def _default() -> TeacherTrainConfig:
         env=TrackingEnvConfig(
             num_envs=32,
             nthread=2,
+            action_scale="effort",
             cas=CASConfig(intervals=10, span=3, gamma=0.8, p=0.005),
             termination=TerminationConfig(schedule="adaptive"),
         ),
@@ -143,10 +146,11 @@ def _default() -> TeacherTrainConfig:
             critic_hidden=(256, 128, 64),
             init_std=0.3,
         ),  # fmt: skip
-        # lr 3e-4 gave KL ~0.1 and 55% clipped ratios per update; KL-adaptive from 1e-4
-        # settles near 5e-5 (KL 0.01), with the critic on its own 3e-4
+        # lr 3e-4 gave KL ~0.1 and 55% clipped ratios per update with 4 mini-batches; with
+        # one the KL-adaptive lr holds near 1.2e-4 (KL 0.017), the critic on its own 3e-4
         ppo=PPOConfig(
             steps_per_env=32,
+            minibatches=1,
             lr=1e-4,
             schedule="adaptive",
             desired_kl=0.01,

@@ -1,12 +1,12 @@
-"""Learning curves of a teacher run from its ``metrics.jsonl``.
+"""Learning curves of teacher runs from their ``metrics.jsonl``.
 
-python -m train.teacher.curves runs/NAME      # writes runs/NAME/curves.png, prints a table
+python -m train.teacher.curves runs/NAME             # writes runs/NAME/curves.png, a table
+python -m train.teacher.curves runs/A runs/B --out cmp.png   # runs overlaid, by name
 """
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +20,9 @@ PANELS = (
     ("eval/e_mpkpe", "held-out E_mpkpe [m]"),
     ("reward/keypoint_pos", "key-point reward (unweighted)"),
     ("reward/joint_pos", "joint reward (unweighted)"),
+    ("curriculum/assist", "guide strength"),
+    ("ppo/lr", "actor learning rate"),
+    ("ppo/kl", "KL per mini-batch step"),
     ("perf/env_steps_per_s", "rollout env steps/s"),
 )
 
@@ -43,28 +46,36 @@ def smooth(v: np.ndarray, k: int = 25) -> np.ndarray:
     return np.convolve(v, np.ones(k) / k, mode="valid")
 
 
-def plot(run_dir: str | Path) -> Path:
+def plot(run_dirs: list[str | Path], out: str | Path | None = None) -> Path:
+    """The panels of each run (overlaid, labelled by folder name when there are several);
+    written to ``out`` (default: the first run's ``curves.png``)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = load_rows(run_dir)
-    fig, axes = plt.subplots(3, 3, figsize=(14, 10))
+    fig, axes = plt.subplots(4, 3, figsize=(14, 13))
+    for n, run in enumerate(run_dirs):
+        rows, color = load_rows(run), f"C{n}"
+        for ax, (key, _title) in zip(axes.flat, PANELS, strict=True):
+            it, v = series(rows, key)
+            if key.startswith("eval/"):  # a few points
+                ax.plot(it, v, "o-", lw=1.5, color=color, label=Path(run).name)
+            elif len(v):
+                ax.plot(it, v, alpha=0.25, lw=0.8, color=color)
+                s = smooth(v)
+                ax.plot(it[len(it) - len(s) :], s, lw=1.5, color=color, label=Path(run).name)
     for ax, (key, title) in zip(axes.flat, PANELS, strict=True):
-        it, v = series(rows, key)
-        if 0 < len(v) < 30:  # evaluations: a few points
-            ax.plot(it, v, "o-", lw=1.5)
-        elif len(v):
-            ax.plot(it, v, alpha=0.3, lw=0.8)
-            s = smooth(v)
-            ax.plot(it[len(it) - len(s) :], s, lw=1.5)
         ax.set_title(title)
         ax.set_xlabel("iteration")
         ax.grid(alpha=0.3)
+        if key == "ppo/lr":
+            ax.set_yscale("log")
+    if len(run_dirs) > 1:
+        axes.flat[0].legend()
     fig.tight_layout()
-    out = Path(run_dir) / "curves.png"
-    fig.savefig(out, dpi=90)
+    out = Path(out) if out is not None else Path(run_dirs[0]) / "curves.png"
+    fig.savefig(out, dpi=80)
     plt.close(fig)
     return out
 
@@ -88,9 +99,15 @@ def table(rows: list[dict], every: int = 100) -> str:
 
 
 def main() -> None:
-    run = sys.argv[1]
-    print(table(load_rows(run)))
-    print(f"plot: {plot(run)}")
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("runs", nargs="+", help="Run folders (with metrics.jsonl).")
+    ap.add_argument("--out", help="Figure path (default: the first run's curves.png).")
+    args = ap.parse_args()
+    for run in args.runs:
+        print(f"{run}\n{table(load_rows(run))}")
+    print(f"plot: {plot(args.runs, args.out)}")
 
 
 if __name__ == "__main__":
