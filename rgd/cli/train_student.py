@@ -109,3 +109,26 @@ def student_cmd(
         f" (probe action MSE {num(first, 'loss/probe_action_mse_initial', '.4f')} untrained); "
         f"run: {res['run_dir']}; artifact: {res['artifact']}"
     )
+
+
+@train_app.command("export-student")
+def export_student_cmd(
+    run: Annotated[str, typer.Option(help="Student run folder (its student.pt).")],
+    generator: Annotated[
+        str | None,
+        typer.Option(help="Generator run to ship with it (default: the run's own --generator)."),
+    ] = None,
+    out: Annotated[str | None, typer.Option(help="Artifact folder (default: RUN/artifact).")]
+    = None,
+    name: Annotated[str | None, typer.Option(help="Artifact name (manifest.name).")] = None,
+) -> None:  # fmt: skip
+    """Export a trained student (and a trained generator on its autoencoder) as an artifact."""
+    from policies.export import ExportError
+    from train.language.models import ModelFileError
+    from train.student.export import export_student
+
+    try:
+        p = export_student(run, out=out, name=name, generator=generator)
+    except (FileNotFoundError, ModelFileError, ExportError) as e:
+        fail(str(e))
+    typer.echo(f"artifact: {p}")

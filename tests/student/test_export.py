@@ -84,3 +84,46 @@ def test_manifest_records_which_parts_were_trained_without_the_heldout_families(
     full = load_artifact(trained[0] / "artifact", load_generator=False).manifest
     assert m.data_hash != full.data_hash
     assert parts_that_saw(full, ("wave",)) == ["autoencoder", "generator", "teacher", "student"]
+
+
+def _generator_run(root, ae_run, nudge: float = 0.0):
+    """A quick-size (untrained) generator run on ``ae_run``'s autoencoder, its weights
+    ``nudge``d to stand for another autoencoder."""
+    from policies.generator import MaskedAutoregressiveGenerator
+    from rgd.config import preset
+    from train.language.models import read_model, save_model
+
+    cfg = preset("net.generator", "quick")
+    torch.manual_seed(1)
+    ae = read_model(ae_run, "autoencoder")
+    sd = {k: v + nudge if v.is_floating_point() else v for k, v in ae["state_dict"].items()}
+    run = root / f"gen{nudge}"
+    run.mkdir()
+    save_model(run, "generator", MaskedAutoregressiveGenerator(cfg), cfg, step=7, complete=True,
+               autoencoder={**ae, "state_dict": sd, "path": str(ae_run)})  # fmt: skip
+    return run
+
+
+def test_export_student_ships_a_generator_on_its_own_autoencoder_only(
+    trained, autoencoder_run, tmp_path
+):
+    """``rgd train export-student --generator``: a student trained on encoded latents gets the
+    language side's generator; one trained on another autoencoder is refused, naming it."""
+    from typer.testing import CliRunner
+
+    import rgd.cli.train_student  # noqa: F401  (registers the command)
+    from rgd.cli.app import app
+
+    out, _ = trained
+    good = _generator_run(tmp_path, autoencoder_run)
+    r = CliRunner().invoke(app, ["train", "export-student", "--run", str(out), "--generator",
+                                 str(good), "--out", str(tmp_path / "art")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    art = load_artifact(tmp_path / "art")
+    assert art.manifest.training_config["generator"] == str(good)
+    assert art.manifest.training_config["generator_step"] == 7
+    assert art.generator is not None
+    other = _generator_run(tmp_path, autoencoder_run, nudge=1e-3)
+    with pytest.raises(ExportError, match="trained on autoencoder .* not on the student's"):
+        export_student(out, out=tmp_path / "art2", generator=other)
+    assert not (tmp_path / "art2" / "manifest.json").exists()

@@ -53,9 +53,14 @@ def load_student(path: str | Path) -> tuple[torch.nn.Module, dict]:
 
 
 def export_student(
-    run_dir: str | Path, out: str | Path | None = None, name: str | None = None
+    run_dir: str | Path,
+    out: str | Path | None = None,
+    name: str | None = None,
+    generator: str | Path | None = None,
 ) -> Path:
-    """Write ``out`` (default ``RUN/artifact``) from ``RUN/student.pt``; returns it."""
+    """Write ``out`` (default ``RUN/artifact``) from ``RUN/student.pt``; returns it. The
+    generator is ``generator`` if given (a student trained on encoded latents gets the
+    language side's generator this way), else the run's own ``--generator``."""
     from train.language.models import build_autoencoder, load_generator, read_model
 
     run = Path(run_dir)
@@ -70,9 +75,11 @@ def export_student(
     held = {"student": list(tc.get("exclude_families", [])),
             "teacher": teacher_excluded_families(tc["teacher"]),
             "autoencoder": _excluded(ae_state)}  # fmt: skip
-    if tc.get("generator"):
-        gen, ae, st = load_generator(tc["generator"])
-        training.update(generator=tc["generator"], generator_step=st.get("step"))
+    gen_run = str(generator) if generator is not None else tc.get("generator")
+    if gen_run:
+        gen, ae, st = load_generator(gen_run)
+        same_latents(st["autoencoder"], ae_state, gen_run, tc["autoencoder"])
+        training.update(generator=gen_run, generator_step=st.get("step"))
         held["generator"] = _excluded(st)
     else:
         gen = random_modules("default", seed=0)[1]
@@ -84,6 +91,17 @@ def export_student(
         art, student, gen, ae, name=name or f"student-{student.cfg.kind}",
         training_config=training, data_hash=blob["data_hash"],
     )  # fmt: skip
+
+
+def same_latents(gen_ae: dict, student_ae: dict, gen_run: str, ae_run: str) -> None:
+    """The student reads latents of its own autoencoder: a generator trained on another one
+    would speak a latent language the student never learnt. Refused, naming both."""
+    a, b = gen_ae["state_dict"], student_ae["state_dict"]
+    if a.keys() != b.keys() or not all(torch.equal(a[k], b[k]) for k in a):
+        raise ExportError(
+            f"generator {gen_run} was trained on autoencoder {gen_ae.get('path', '?')}, not on "
+            f"the student's {ae_run}: its latents would mean other motions"
+        )
 
 
 def _excluded(model_state: dict) -> list[str]:
