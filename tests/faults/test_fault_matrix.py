@@ -179,8 +179,16 @@ def test_second_daemon_refused(lcm_netns, random_artifacts):
     with MachineWitness() as machine, Rig(random_artifacts, machine=machine) as rig:
         ours = {c.source_id for _, c in rig.lowcmds()}
         t0 = time.monotonic()
+        # niced: on 2 cores its start-up (torch import, artifact load) can starve the running
+        # sim past the 60 ms stale limit, which is CPU contention (test_cpu_contention), not
+        # what this case is about
         r = subprocess.run(
-            rgd("serve", "--artifacts", random_artifacts, "--lcm-url", ROBOT_URL),
+            [
+                "nice",
+                "-n",
+                "19",
+                *rgd("serve", "--artifacts", random_artifacts, "--lcm-url", ROBOT_URL),
+            ],
             capture_output=True,
             text=True,
             timeout=60,
