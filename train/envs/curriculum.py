@@ -7,64 +7,98 @@ from __future__ import annotations
 from train.envs.config import AssistConfig, TerminationConfig
 
 
-class TerminationCurriculum:
-    """Holds the current threshold and moves it once per training iteration."""
+class _Curriculum:
+    """A value moved once per training iteration: ``linear`` by the iteration count, or
+    ``adaptive`` by the failure rate (a step harder below ``target_fail``, a step easier
+    above twice that, held in between or when no episode finished); ``fixed`` holds it."""
 
-    def __init__(self, cfg: TerminationConfig):
-        self.cfg = cfg
-        self.threshold = cfg.start_m
-        self.iteration = 0
+    key = "value"  # its name in checkpoints
+
+    def __init__(self, cfg, value: float):
+        self.cfg, self.value, self.iteration = cfg, value, 0
+
+    def _linear(self, frac: float) -> float:
+        raise NotImplementedError
+
+    def _harder(self, v: float) -> float:
+        raise NotImplementedError
+
+    def _easier(self, v: float) -> float:
+        raise NotImplementedError
+
+    def _active(self) -> bool:
+        return True
 
     def update(self, fail_rate: float | None) -> float:
         """After an iteration whose episodes failed (terminated early) at ``fail_rate``
-        (failures per finished episode; None: no episode finished, adaptive holds);
-        returns the new threshold."""
+        (failures per finished episode, or None); returns the new value."""
         c = self.cfg
         self.iteration += 1
+        if not self._active():
+            return self.value
         if c.schedule == "linear":
-            frac = min(1.0, self.iteration / c.anneal_iters)
-            self.threshold = c.start_m + frac * (c.end_m - c.start_m)
+            self.value = self._linear(min(1.0, self.iteration / c.anneal_iters))
         elif c.schedule == "adaptive" and fail_rate is not None:
             if fail_rate < c.target_fail:
-                self.threshold = max(c.end_m, self.threshold * c.decay)
+                self.value = self._harder(self.value)
             elif fail_rate > 2.0 * c.target_fail:
-                self.threshold = min(c.start_m, self.threshold / c.decay)
-        return self.threshold
+                self.value = self._easier(self.value)
+        return self.value
 
     def state_dict(self) -> dict:
-        return {"threshold": self.threshold, "iteration": self.iteration}
+        return {self.key: self.value, "iteration": self.iteration}
 
     def load_state_dict(self, s: dict) -> None:
-        self.threshold = float(s["threshold"])
+        self.value = float(s[self.key])
         self.iteration = int(s["iteration"])
 
 
-class AssistCurriculum:
-    """The guide's strength in [0, start], moved once per training iteration."""
+class TerminationCurriculum(_Curriculum):
+    """The deviation [m] that ends an episode, from ``start_m`` towards ``end_m``."""
+
+    key = "threshold"
+
+    def __init__(self, cfg: TerminationConfig):
+        super().__init__(cfg, cfg.start_m)
+
+    @property
+    def threshold(self) -> float:
+        return self.value
+
+    def _linear(self, frac: float) -> float:
+        return self.cfg.start_m + frac * (self.cfg.end_m - self.cfg.start_m)
+
+    def _harder(self, v: float) -> float:
+        return max(self.cfg.end_m, v * self.cfg.decay)
+
+    def _easier(self, v: float) -> float:
+        return min(self.cfg.start_m, v / self.cfg.decay)
+
+
+class AssistCurriculum(_Curriculum):
+    """The guide's strength in [0, start] (0 throughout when the guide is off)."""
+
+    key = "scale"
 
     def __init__(self, cfg: AssistConfig):
-        self.cfg = cfg
-        self.scale = cfg.start if cfg.enabled else 0.0
-        self.iteration = 0
+        super().__init__(cfg, cfg.start if cfg.enabled else 0.0)
 
-    def update(self, fail_rate: float | None) -> float:
-        """As ``TerminationCurriculum.update``, for the strength; returns the new one."""
-        c = self.cfg
-        self.iteration += 1
-        if not c.enabled:
-            return self.scale
-        if c.schedule == "linear":
-            self.scale = c.start * max(0.0, 1.0 - self.iteration / c.anneal_iters)
-        elif c.schedule == "adaptive" and fail_rate is not None:
-            if fail_rate < c.target_fail:
-                self.scale = max(0.0, self.scale - c.step)
-            elif fail_rate > 2.0 * c.target_fail:
-                self.scale = min(c.start, self.scale + c.step)
-        return self.scale
+    @property
+    def scale(self) -> float:
+        return self.value
 
-    def state_dict(self) -> dict:
-        return {"scale": self.scale, "iteration": self.iteration}
+    @scale.setter
+    def scale(self, v: float) -> None:
+        self.value = v
 
-    def load_state_dict(self, s: dict) -> None:
-        self.scale = float(s["scale"])
-        self.iteration = int(s["iteration"])
+    def _active(self) -> bool:
+        return self.cfg.enabled
+
+    def _linear(self, frac: float) -> float:
+        return self.cfg.start * (1.0 - frac)
+
+    def _harder(self, v: float) -> float:
+        return max(0.0, v - self.cfg.step)
+
+    def _easier(self, v: float) -> float:
+        return min(self.cfg.start, v + self.cfg.step)
