@@ -80,7 +80,15 @@ class ServeConfig(RgdConfig):
     sim_args: tuple[str, ...] = Field(
         (), description="Extra arguments for the `rgd sim` child (with --sim)."
     )
-    idle_prompt: str = Field("stand still", description="Prompt whose latent drives IDLE.")
+    idle_control: Literal["stand", "policy"] = Field(
+        "stand",
+        description="What holds the robot in IDLE (before and after each motion): stand (ramp "
+        "to home and hold it at the stand gains, as the start-up does) or policy (the student "
+        "on the idle prompt's latent, only for a student trained to stand on it).",
+    )
+    idle_prompt: str = Field(
+        "stand still", description="Prompt whose latent drives IDLE with --idle-control policy."
+    )
     idle_duration_s: float = Field(
         4.0, gt=0.0, le=30.0, description="Length of the idle latent [s]."
     )

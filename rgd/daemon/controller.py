@@ -4,10 +4,15 @@
 in ``rgd serve``, or ``G1Sim`` in-process for evaluation); pacing, LCM and the generator
 worker live in ``rgd.daemon.server``. States (values match ``status_t``)::
 
-    WAIT_STATE (no state yet, or the idle latent not generated yet: nothing is commanded)
-    -> STAND (ramp from the measured pose to home) -> IDLE (idle latent)
+    WAIT_STATE (no state yet, or, with idle_control policy, the idle latent not generated
+    yet: nothing is commanded)
+    -> STAND (ramp from the measured pose to home) -> IDLE
     IDLE <-> EXECUTE (a prompt's latents, token chosen by elapsed time)
     any -> DAMP (fault or e-stop; latched until reset, which goes through STAND)
+
+IDLE holds the robot with ``idle_control``: ``stand`` ramps from the measured pose to home and
+holds it at the stand gains (a student that never learnt to stand on the idle latent sits
+down after its motion), ``policy`` runs the student on the idle prompt's latent.
 """
 
 from __future__ import annotations
@@ -317,10 +322,10 @@ class Controller:
             self.fault(reason, st, now)
             return
         if self.mode == Mode.WAIT_STATE:
-            if not self.idle.done:
+            if self._idle_policy and not self.idle.done:
                 return  # nothing to stand up for until the idle latent exists
             self._enter_stand(st, now)
-        if self.mode == Mode.STAND:
+        if self.mode == Mode.STAND or (self.mode == Mode.IDLE and not self._idle_policy):
             self._stand(st, now)
         else:
             self._policy(st, now)
@@ -342,23 +347,36 @@ class Controller:
         return None
 
     # ------------------------------------------------------------------ STAND
-    def _enter_stand(self, st: LowState, now: float) -> None:
-        self.stand_q0 = st.q.copy()
-        err = float(np.max(np.abs(st.q - self.spec.home_q)))
+    @property
+    def _idle_policy(self) -> bool:
+        return self.cfg.idle_control == "policy"
+
+    def _start_ramp(self, q: np.ndarray, now: float) -> str:
+        """Ramp from ``q`` to home (smoothstep, at most ``stand_ramp_speed``); says how long."""
+        self.stand_q0 = q.copy()
+        err = float(np.max(np.abs(q - self.spec.home_q)))
         self.stand_T = max(self.cfg.stand_min_s, err / self.cfg.stand_ramp_speed)
         self.stand_t0 = now
-        self._go(Mode.STAND, f"ramp to home over {self.stand_T:.1f} s (max error {err:.2f} rad)")
+        return f"ramp to home over {self.stand_T:.1f} s (max error {err:.2f} rad)"
+
+    def _enter_stand(self, st: LowState, now: float) -> None:
+        self._go(Mode.STAND, self._start_ramp(st.q, now))
 
     def _stand(self, st: LowState, now: float) -> None:
         s = min(1.0, (now - self.stand_t0) / self.stand_T)
         w = s * s * (3.0 - 2.0 * s)  # smoothstep: zero velocity at both ends
         q_des = self.stand_q0 + (self.spec.home_q - self.stand_q0) * w
+        self.timing.obs = self.timing.infer = 0.0  # no student in this tick
         self._send(st, q_des, self.facts.stand_kp, self.facts.stand_kd)
+        if self.mode != Mode.STAND:
+            return
         done = now - self.stand_t0 >= self.stand_T + self.cfg.stand_settle_s
-        if done and self.idle.done and len(self.idle.tokens):
+        if done and (not self._idle_policy or (self.idle.done and len(self.idle.tokens))):
             self._enter_idle(now, "standing")
 
     def _enter_idle(self, now: float, reason: str) -> None:
+        if not self._idle_policy and self.mode == Mode.EXECUTE and self.last_state is not None:
+            reason += f"; {self._start_ramp(self.last_state.q, now)} at the stand gains"
         self.idle.start = now
         self.motion = None
         self.history.reset()
@@ -377,6 +395,9 @@ class Controller:
         if self.mode == Mode.EXECUTE and m.finished(now - m.start, self.spec.token_hz):
             self._end_motion("finished", "", now)
             self._enter_idle(now, "motion finished")
+            if not self._idle_policy:
+                self._stand(st, now)
+                return
             m = self.idle
         latent = m.token(now - m.start, self.spec.token_hz)
         obs = proprio(

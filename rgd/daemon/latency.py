@@ -3,7 +3,8 @@
 Measures, on this machine: student inference per tick for DDIM steps 1/2/5/10 (one thread);
 then with a real ``rgd serve --sim`` session: LCM one-way latency, loop period jitter and
 missed deadlines while idle and while a prompt is being generated, prompt -> first action,
-prompt -> full latent, and lowstate -> command applied (including the injected latency).
+prompt -> full latent, and lowstate -> command applied (including the injected latency). The
+daemon runs with ``--idle-control policy`` so that the student is in the loop when idle too.
 """
 
 from __future__ import annotations
@@ -110,6 +111,7 @@ def run_latency(cfg: LatencyConfig, echo=print) -> dict:
     echo("starting rgd serve --sim ...")
     prompts = []
     stack = stack_args(gantry, cfg.rt_priority)
+    stack["extra"] += ("--idle-control", "policy")  # the student in the loop in the idle phase
     with (
         MachineWitness() as machine,
         DaemonProcess(artifacts, cfg.lcm_url, cfg.log_dir, **stack) as d,

@@ -58,7 +58,7 @@ def test_daemon_observation_equals_training_observation(random_artifacts):
     sim = G1Sim(G1SimConfig(gantry=True, latency_ms=(20.0, 20.0)))
     robot = WireSim(sim)
     student = Recorder(art.student)
-    cfg = ServeConfig(stand_min_s=0.2, stand_settle_s=0.0)
+    cfg = ServeConfig(stand_min_s=0.2, stand_settle_s=0.0, idle_control="policy")
     ctrl = Controller(student, ControlSpec.from_manifest(art.manifest), cfg, robot, Events())
     rng = np.random.default_rng(0)
     ctrl.on_tokens(None, rng.normal(size=(20, 64)).astype(np.float32), True, 0.0)
