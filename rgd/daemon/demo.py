@@ -31,7 +31,11 @@ class DemoConfig(RgdConfig):
         description="Hang the robot on the sim's gantry (default: iff the student is untrained).",
     )
     settle_s: float = Field(
-        1.0, ge=0.0, le=10.0, description="Keep recording after the motion [s]."
+        3.0,
+        ge=0.0,
+        le=10.0,
+        description="Keep recording after the motion [s] (the video ends when the demo stops "
+        "the daemon, whose exit sends damping).",
     )
     timeout_s: float = Field(120.0, gt=0.0, description="Give up after this long [s].")
 
@@ -48,9 +52,11 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
         pid = d.client.send_prompt(cfg.prompt, cfg.duration_s)
         events = wait_prompt_end(d.client, pid, cfg.timeout_s)
         d.client.spin(cfg.settle_s)
+        stop_us = time.time_ns() // 1000
         rc = d.stop()
         log = d.log_file()
-    session = read_log(log)
+    # up to the stop: the daemon's exit sends damping and a standing robot then goes limp
+    session = read_log(log).before(stop_us)
     summary = summarize(session)
     video = render_video(session, cfg.out)
     kinds = [EVENT_NAMES.get(e.kind, "?") for e in events]

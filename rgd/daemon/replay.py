@@ -37,6 +37,16 @@ class Session:
     def of(self, channel: str) -> list:
         return self.msgs.get(channel, [])
 
+    def before(self, stamp_us: int) -> Session:
+        """The messages logged before ``stamp_us`` (e.g. up to the moment a tool asked the
+        daemon to stop: its exit sends damping and the robot goes limp after that)."""
+        out = Session(self.path, undecodable=Counter(self.undecodable))
+        for ch, stamps in self.stamps.items():
+            n = int(np.searchsorted(np.asarray(stamps), stamp_us))
+            out.msgs[ch], out.stamps[ch] = self.msgs[ch][:n], stamps[:n]
+            out.counts[ch] = n
+        return out
+
 
 def read_log(path: str | Path) -> Session:
     s = Session(Path(path))

@@ -86,3 +86,22 @@ def test_off_when_no_path():
     w.write("X", b"1")
     assert w.status == "off"
     w.close()
+
+
+def test_a_session_cut_before_a_stamp_keeps_only_what_was_logged_before(tmp_path):
+    import lcm_types as T
+    from rgd import protocol
+    from rgd.daemon.replay import read_log
+
+    w = EventLogWriter(tmp_path / "s.lcmlog")
+    for i in range(10):
+        st = T.status_t()
+        st.seq, st.state_name = i, "IDLE" if i < 6 else "DAMP"
+        w.write(protocol.STATUS, st.encode(), utime=1000 + 100 * i)
+    w.write("UNKNOWN", b"x", utime=1200)
+    w.close()
+    s = read_log(tmp_path / "s.lcmlog")
+    cut = s.before(1600)
+    assert [m.seq for m in cut.of(protocol.STATUS)] == list(range(6))
+    assert cut.stamps[protocol.STATUS][-1] == 1500 and cut.counts[protocol.STATUS] == 6
+    assert len(s.of(protocol.STATUS)) == 10  # the original is untouched
