@@ -48,3 +48,41 @@ def resume_mismatch(saved: dict, fields: dict) -> str | None:
     if k not in fields or tuple(fields[k]) == tuple(saved.get(k, ())):
         return None
     return f"the run was trained with {k}={list(saved.get(k, ()))}, not {list(fields[k])}"
+
+
+SetOpt = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        help="Override one config field, KEY=VALUE with a dotted KEY and a JSON VALUE (a bare "
+        "word is a string), e.g. --set env.termination.start_m=0.5 (repeat; the run's "
+        "config.json records the result).",
+    ),
+]
+
+
+class SetError(ValueError):
+    """A ``--set`` item that is not KEY=VALUE or names no field."""
+
+
+def apply_sets(fields: dict, items: list[str] | None) -> dict:
+    """``fields`` (a config's ``model_dump``) with each ``--set KEY=VALUE`` applied; unknown
+    leaf names are left for the config's ``extra="forbid"`` to refuse, unknown sections here."""
+    import json
+
+    out = json.loads(json.dumps(fields))
+    for item in items or ():
+        key, eq, text = item.partition("=")
+        if not eq or not key:
+            raise SetError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        node, *path = out, *key.split(".")
+        for part in path[:-1]:
+            if not isinstance(node.get(part), dict):
+                raise SetError(f"--set {item!r}: {part!r} is not a config section")
+            node = node[part]
+        node[path[-1]] = value
+    return out

@@ -15,7 +15,15 @@ import typer
 
 from rgd.cli.app import fail
 from rgd.cli.progress import IterationBar, num
-from rgd.cli.train_group import ExcludeOpt, exclude_fields, resume_mismatch, train_app
+from rgd.cli.train_group import (
+    ExcludeOpt,
+    SetError,
+    SetOpt,
+    apply_sets,
+    exclude_fields,
+    resume_mismatch,
+    train_app,
+)
 from train.teacher.config import TeacherTrainConfig
 
 _H = TeacherTrainConfig.help
@@ -29,7 +37,14 @@ def _headline(row: dict) -> str:
     )
 
 
-def _config(data: Path, preset: str, out: Path | None, resume: bool, overrides: dict):
+def _config(
+    data: Path,
+    preset: str,
+    out: Path | None,
+    resume: bool,
+    overrides: dict,
+    sets: list[str] | None,
+):
     from pydantic import ValidationError
 
     from rgd.config import preset as get_preset
@@ -40,6 +55,8 @@ def _config(data: Path, preset: str, out: Path | None, resume: bool, overrides: 
             # the run's own config; only the data path and the stage lengths may change
             cfg = TeacherTrainConfig.load(saved)
             why = resume_mismatch(cfg.model_dump(), overrides)
+            if sets:
+                why = "--set changes a run's config; a resumed run keeps its own"
             if why:
                 fail(f"cannot resume {out}: {why}")
             keep = {k: v for k, v in overrides.items() if k in ("stage1_iters", "stage2_iters")}
@@ -50,8 +67,8 @@ def _config(data: Path, preset: str, out: Path | None, resume: bool, overrides: 
         fields = {**base.model_dump(), "data": str(data), **overrides}
         if out is not None:
             fields["out"] = str(out)
-        return TeacherTrainConfig.model_validate(fields)
-    except (KeyError, ValidationError) as e:
+        return TeacherTrainConfig.model_validate(apply_sets(fields, sets))
+    except (KeyError, ValidationError, SetError) as e:
         fail(f"invalid teacher options: {e}")
 
 
@@ -66,17 +83,20 @@ def teacher_cmd(
     seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
     stage1_iters: Annotated[int | None, typer.Option(help=_H("stage1_iters"))] = None,
     stage2_iters: Annotated[int | None, typer.Option(help=_H("stage2_iters"))] = None,
+    init_from: Annotated[str | None, typer.Option(help=_H("init_from"))] = None,
     exclude_families: ExcludeOpt = None,
+    set_: SetOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
 ) -> None:
     """Train the privileged teacher: all clips, the error-based filter, the general teacher."""
     import train.teacher.config  # noqa: F401  (registers the presets)
     from sim.g1_motion import MotionFileError
-    from train.teacher.runner import TrainingStopped, run_train_teacher
+    from train.teacher.runner import InitMismatch, TrainingStopped, run_train_teacher
 
-    over = {"seed": seed, "stage1_iters": stage1_iters, "stage2_iters": stage2_iters}
+    over = {"seed": seed, "stage1_iters": stage1_iters, "stage2_iters": stage2_iters,
+            "init_from": init_from}  # fmt: skip
     over = {**{k: v for k, v in over.items() if v is not None}, **exclude_fields(exclude_families)}
-    cfg = _config(data, preset, out, resume, over)
+    cfg = _config(data, preset, out, resume, over, set_)
     main_rank = os.environ.get("RANK", "0") == "0"  # under torchrun only rank 0 reports
     try:
         if quiet or not main_rank:
@@ -84,7 +104,7 @@ def teacher_cmd(
         else:
             with IterationBar("teacher", _headline, merge=True) as bar:
                 res = run_train_teacher(cfg, resume=resume, progress=bar)
-    except (FileNotFoundError, MotionFileError) as e:
+    except (FileNotFoundError, MotionFileError, InitMismatch) as e:
         fail(str(e))
     except TrainingStopped as e:
         fail(str(e), code=3)

@@ -51,3 +51,29 @@ def test_resume_without_a_checkpoint_is_a_clear_error(dataset, tmp_path):
         capture_output=True, text=True,
     )  # fmt: skip
     assert r.returncode == 2 and "no checkpoint" in r.stderr
+
+
+def test_set_overrides_are_recorded_checked_and_refused_on_resume(dataset, tmp_path):
+    out = tmp_path / "run"
+    args = [*rgd_exe(), "train", "teacher", "--data", str(dataset), "--preset", "quick",
+            "--quiet", "--stage2-iters", "0"]  # fmt: skip
+    r = subprocess.run([*args, "--out", str(out), "--stage1-iters", "1", "--set",
+                        "env.num_envs=3", "--set", "env.termination.schedule=fixed", "--set",
+                        "filter.enabled=false"], capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["env"]["num_envs"] == 3 and saved["env"]["termination"]["schedule"] == "fixed"
+    assert saved["filter"]["enabled"] is False
+    r = subprocess.run([*args, "--out", str(out), "--resume", "--set", "env.num_envs=4"],
+                       capture_output=True, text=True)  # fmt: skip
+    assert r.returncode == 2 and "a resumed run keeps its own" in r.stderr
+    for bad, why in (
+        ("env.num_env=3", "num_env"),
+        ("nope.x=1", "'nope' is not a config"),
+        ("env.num_envs", "expected KEY=VALUE"),
+        ("env.num_envs=-1", "num_envs"),
+    ):
+        r = subprocess.run([*args, "--out", str(tmp_path / "x"), "--set", bad],
+                           capture_output=True, text=True)  # fmt: skip
+        assert r.returncode == 2 and why in r.stderr, (bad, r.stderr[-500:])
+        assert not (tmp_path / "x").exists()

@@ -99,3 +99,27 @@ def test_load_teacher_from_run_and_checkpoint(dataset, tmp_path):
     assert env["num_envs"] == cfg.env.num_envs
     x = torch.randn(4, final.cfg.obs_dim)
     assert torch.equal(final(x), ckpt(x))
+
+
+def test_init_from_starts_with_that_policy_and_fresh_training_state(dataset, tmp_path):
+    from train.teacher.runner import InitMismatch
+
+    kw = {"stage1_iters": 3, "stage2_iters": 0, "eval_every": 0, "save_every": 100}
+    src = TeacherTrainer(quick_config(dataset, tmp_path / "src", **kw), Dist())
+    for _ in range(3):
+        src.iterate()
+    src.save()
+    src.close()
+    warm = TeacherTrainer(
+        quick_config(dataset, tmp_path / "warm", **kw, init_from=str(tmp_path / "src")), Dist()
+    )
+    _same_params(src, warm)  # weights, action std and normalizer statistics
+    assert warm.iteration == 0 and warm.ppo.opt.state_dict()["state"] == {}
+    warm.iterate()
+    warm.close()
+    net = {**quick_config(dataset, tmp_path / "x").net.model_dump(), "num_experts": 2}
+    with pytest.raises(InitMismatch, match=r"differs in \['num_experts'\]"):
+        TeacherTrainer(
+            quick_config(dataset, tmp_path / "bad", init_from=str(tmp_path / "src"), net=net),
+            Dist(),
+        )

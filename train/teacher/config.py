@@ -93,6 +93,12 @@ class TeacherTrainConfig(RgdConfig):
     keep_checkpoints: int = Field(3, ge=1, description="Checkpoints kept (older pruned).")
     seed: int = Field(0, ge=0, description="Seed (networks, sampling, environments).")
     torch_threads: int = Field(1, ge=1, le=64, description="Torch intra-op threads per rank.")
+    init_from: str | None = Field(
+        None,
+        description="Teacher run or checkpoint whose policy (weights, learnt action std and "
+        "observation normalization) starts this run; the optimizer, curricula, CAS and stages "
+        "start fresh (a warm start with other settings, unlike --resume).",
+    )
 
     @property
     def total_iters(self) -> int:

@@ -61,6 +61,10 @@ class _Stop:
             signal.signal(s, h)
 
 
+class InitMismatch(ValueError):
+    """``init_from`` names a policy of another network shape."""
+
+
 class TeacherTrainer:
     """Holds the run's state; ``iterate`` does one PPO iteration."""
 
@@ -89,7 +93,10 @@ class TeacherTrainer:
             if resume:
                 raise FileNotFoundError(f"{self.ckpt_dir}: no checkpoint to resume from")
             self.env = TrackingEnv(self.env_cfg, self.lib_all, dist.rank)
-            self._warm_normalizer()
+            if cfg.init_from:
+                self._init_from(cfg.init_from)
+            else:
+                self._warm_normalizer()
         e = self.env
         self.buf = RolloutBuffer(cfg.ppo.steps_per_env, e.n, e.obs_dim, e.critic_dim, 23)
         self.writer = None
@@ -107,6 +114,19 @@ class TeacherTrainer:
         except FileNotFoundError:
             return None
         return lib
+
+    def _init_from(self, path: str) -> None:
+        """The policy of another run (its normalizers included); refused, naming the field,
+        when its network config differs from this run's."""
+        policy, _ = ck.load_teacher(path)
+        theirs, ours = policy.cfg.model_dump(), self.cfg.net.model_dump()
+        diff = sorted(k for k in ours if theirs.get(k) != ours[k])
+        if diff:
+            raise InitMismatch(
+                f"--init-from {path}: its network differs in {diff} "
+                f"({', '.join(f'{k}={theirs.get(k)!r} vs {ours[k]!r}' for k in diff)})"
+            )
+        self.policy.load_state_dict(policy.state_dict())
 
     def _warm_normalizer(self) -> None:
         """Observation statistics from ``warmup_steps`` steps of the initial policy, so the
