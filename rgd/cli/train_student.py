@@ -121,6 +121,11 @@ def export_student_cmd(
     out: Annotated[str | None, typer.Option(help="Artifact folder (default: RUN/artifact).")]
     = None,
     name: Annotated[str | None, typer.Option(help="Artifact name (manifest.name).")] = None,
+    tracking: Annotated[
+        list[str] | None,
+        typer.Option(help="`rgd eval tracking --json` result of this student, written into "
+                     "manifest.metrics (repeat: in-process, through LCM)."),
+    ] = None,
 ) -> None:  # fmt: skip
     """Export a trained student (and a trained generator on its autoencoder) as an artifact."""
     from policies.export import ExportError
@@ -128,7 +133,7 @@ def export_student_cmd(
     from train.student.export import export_student
 
     try:
-        p = export_student(run, out=out, name=name, generator=generator)
+        p = export_student(run, out=out, name=name, generator=generator, tracking=tracking or ())
     except (FileNotFoundError, ModelFileError, ExportError) as e:
         fail(str(e))
     typer.echo(f"artifact: {p}")

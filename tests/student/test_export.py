@@ -127,3 +127,32 @@ def test_export_student_ships_a_generator_on_its_own_autoencoder_only(
     with pytest.raises(ExportError, match="trained on autoencoder .* not on the student's"):
         export_student(out, out=tmp_path / "art2", generator=other)
     assert not (tmp_path / "art2" / "manifest.json").exists()
+
+
+def test_tracking_results_go_into_the_manifest_and_another_students_are_refused(
+    trained, student_data, tmp_path
+):
+    import json
+
+    from train.eval_tracking.config import EvalTrackingConfig
+    from train.eval_tracking.runner import run_eval_tracking
+
+    out, _ = trained
+    res_json = tmp_path / "track.json"
+    cfg = EvalTrackingConfig(artifacts=str(out / "artifact"), data=str(student_data),
+                             split="train", clips=2, json_path=str(res_json))  # fmt: skip
+    r = run_eval_tracking(cfg)
+    p = export_student(out, out=tmp_path / "art", tracking=[res_json])
+    t = load_artifact(p, load_generator=False).manifest.metrics["tracking"]
+    assert list(t) == ["in_process/generate"]
+    row = t["in_process/generate"]
+    assert (row["clips"], row["success"], row["e_mpkpe"]) == (2, r["success"], r["e_mpkpe"])
+    assert row["measured_on"] == str(out / "artifact") and row["split"] == "train"
+    other = json.loads(res_json.read_text())
+    other["student"] = "mlp"
+    (tmp_path / "mlp.json").write_text(json.dumps(other))
+    with pytest.raises(ExportError, match="measured a mlp student, this one is diffusion"):
+        export_student(out, out=tmp_path / "art2", tracking=[tmp_path / "mlp.json"])
+    (tmp_path / "junk.json").write_text("{}")
+    with pytest.raises(ExportError, match="junk.json: not an `rgd eval tracking --json`"):
+        export_student(out, out=tmp_path / "art3", tracking=[tmp_path / "junk.json"])

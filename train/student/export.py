@@ -11,6 +11,7 @@ the hash of the motion data it was trained on and the code commit.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import torch
@@ -19,6 +20,8 @@ from policies.config import StudentConfig
 from policies.export import ExportError, export_artifact, random_modules
 from policies.manifest import robot_fields
 from policies.student import build_student
+from train.language.export import generation_metrics
+from train.language.report import RESULT_JSON
 from train.student.runner import STUDENT_FILE
 from train.teacher.checkpoint import teacher_excluded_families
 
@@ -57,10 +60,13 @@ def export_student(
     out: str | Path | None = None,
     name: str | None = None,
     generator: str | Path | None = None,
+    tracking: list[str | Path] | tuple[str | Path, ...] = (),
 ) -> Path:
     """Write ``out`` (default ``RUN/artifact``) from ``RUN/student.pt``; returns it. The
     generator is ``generator`` if given (a student trained on encoded latents gets the
-    language side's generator this way), else the run's own ``--generator``."""
+    language side's generator this way), else the run's own ``--generator``. ``tracking``:
+    ``rgd eval tracking --json`` files of this student, written into ``manifest.metrics``
+    with the generator run's generation metrics."""
     from train.language.models import build_autoencoder, load_generator, read_model
 
     run = Path(run_dir)
@@ -86,11 +92,40 @@ def export_student(
         ae = build_autoencoder(ae_state)
         training["generator"] = PLACEHOLDER_GENERATOR
     training["excluded_families"] = held
+    metrics = tracking_metrics(tracking, student.cfg.kind)
+    if gen_run:
+        metrics.update(generation_metrics(Path(gen_run) / "eval" / RESULT_JSON))
     art = Path(out) if out is not None else run / "artifact"
     return export_artifact(
         art, student, gen, ae, name=name or f"student-{student.cfg.kind}",
-        training_config=training, data_hash=blob["data_hash"],
+        training_config=training, data_hash=blob["data_hash"], metrics=metrics,
     )  # fmt: skip
+
+
+LCM_SUCCESS_GOAL = 0.85
+TRACKING_KEYS = ("clips", "success", "tracked", "e_mpjpe", "e_mpkpe", "e_mpkpe_global")
+
+
+def tracking_metrics(paths, kind: str) -> dict:
+    """``{"tracking": {"MODE/LATENTS": {...}}}`` from ``rgd eval tracking`` JSONs of a ``kind``
+    student; a file of another student kind, or not a tracking result, is refused by name."""
+    out: dict = {}
+    for p in paths:
+        try:
+            r = json.loads(Path(p).read_text())
+            row = {k: r[k] for k in TRACKING_KEYS}
+            key = f"{r['mode']}/{r['latents']}"
+            if r["student"] != kind:
+                raise ExportError(f"{p}: measured a {r['student']} student, this one is {kind}")
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise ExportError(f"{p}: not an `rgd eval tracking --json` result ({e})") from None
+        row.update(data=r["data"], split=r["split"], measured_on=r["artifact"])
+        out[key] = row
+    lcm = out.get("through_lcm/generate")
+    if lcm is not None:  # the control side's goal for a latent student (issue 7)
+        out["goals"] = {"through_lcm_success": LCM_SUCCESS_GOAL,
+                        "through_lcm_success_met": lcm["success"] >= LCM_SUCCESS_GOAL}  # fmt: skip
+    return {"tracking": out} if out else {}
 
 
 def same_latents(gen_ae: dict, student_ae: dict, gen_run: str, ae_run: str) -> None:
