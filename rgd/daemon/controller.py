@@ -4,8 +4,8 @@
 in ``rgd serve``, or ``G1Sim`` in-process for evaluation); pacing, LCM and the generator
 worker live in ``rgd.daemon.server``. States (values match ``status_t``)::
 
-    WAIT_STATE (no state yet, or, with idle_control policy, the idle latent not generated
-    yet: nothing is commanded)
+    WAIT_STATE (no state yet, or the idle latent not generated yet, which is also the sign
+    that the generator is ready for prompts: nothing is commanded)
     -> STAND (ramp from the measured pose to home) -> IDLE
     IDLE <-> EXECUTE (a prompt's latents, token chosen by elapsed time)
     any -> DAMP (fault or e-stop; latched until reset, which goes through STAND)
@@ -322,8 +322,8 @@ class Controller:
             self.fault(reason, st, now)
             return
         if self.mode == Mode.WAIT_STATE:
-            if self._idle_policy and not self.idle.done:
-                return  # nothing to stand up for until the idle latent exists
+            if not self.idle.done:
+                return  # IDLE promises a generator ready for prompts: its first job is done
             self._enter_stand(st, now)
         if self.mode == Mode.STAND or (self.mode == Mode.IDLE and not self._idle_policy):
             self._stand(st, now)
@@ -371,7 +371,7 @@ class Controller:
         if self.mode != Mode.STAND:
             return
         done = now - self.stand_t0 >= self.stand_T + self.cfg.stand_settle_s
-        if done and (not self._idle_policy or (self.idle.done and len(self.idle.tokens))):
+        if done and self.idle.done and len(self.idle.tokens):
             self._enter_idle(now, "standing")
 
     def _enter_idle(self, now: float, reason: str) -> None:

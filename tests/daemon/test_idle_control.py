@@ -96,15 +96,15 @@ def test_what_holds_the_robot_after_a_motion(idle_control):
         assert low < 0.55  # down (sat, or fell and the daemon damped)
 
 
-def test_stand_idle_does_not_wait_for_the_idle_latent():
+def test_idle_waits_for_the_generator_in_both_modes():
+    """IDLE tells a client that prompts start at once: the idle latent (the generator's first
+    job) must exist, whichever controller then holds the robot."""
     sim = G1Sim(G1SimConfig(gantry=True, latency_ms=(20.0, 20.0)))
-    for idle_control, expect in (("stand", Mode.IDLE), ("policy", Mode.WAIT_STATE)):
-        ctrl = Controller(
-            SitsOnIdle(),
-            SPEC,
-            ServeConfig(stand_min_s=0.2, stand_settle_s=0.0, idle_control=idle_control),
-            sim,
-            Events(),
-        )
-        _run(sim, ctrl, 1.0)  # no idle latent ever arrives
-        assert ctrl.mode == expect
+    for idle_control in ("stand", "policy"):
+        cfg = ServeConfig(stand_min_s=0.2, stand_settle_s=0.0, idle_control=idle_control)
+        ctrl = Controller(SitsOnIdle(), SPEC, cfg, sim, Events())
+        _run(sim, ctrl, 1.0)  # no idle latent yet
+        assert ctrl.mode == Mode.WAIT_STATE
+        ctrl.on_tokens(None, IDLE_LATENT, True, sim.time)
+        _run(sim, ctrl, 1.0)
+        assert ctrl.mode == Mode.IDLE
