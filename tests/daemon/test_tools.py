@@ -1,6 +1,7 @@
 """The stack tools end to end (issue 3's acceptance commands): ``rgd demo`` writes a playable
-MP4 and ``rgd latency`` its JSON, on a fresh checkout with no trained ``artifacts/default``
-(announced placeholders, robot on the gantry); and how the tools pick artifacts and gantry."""
+MP4 and ``rgd latency`` its JSON, from a folder with no trained ``artifacts/default``
+(announced placeholders, robot on the gantry) and, in the repository, with the shipped one
+(on the floor, standing after the motion); and how the tools pick artifacts and gantry."""
 
 from __future__ import annotations
 
@@ -62,6 +63,23 @@ def test_demo_on_a_fresh_checkout_writes_a_playable_mp4(lcm_netns, tmp_path):
     assert res["events"][:2] == ["accepted", "started"] and "finished" in res["events"]
     frames = list(iio.imiter(tmp_path / "run.mp4"))
     assert len(frames) >= 25 and frames[0].ndim == 3 and frames[0].std() > 1.0
+
+
+@pytest.mark.lcm
+def test_demo_in_the_repository_runs_the_shipped_artifacts_on_the_floor(lcm_netns, tmp_path):
+    from tests.conftest import REPO
+
+    r = subprocess.run(
+        [*rgd_exe(), "demo", "wave your right hand", "--out", str(tmp_path / "run.mp4"),
+         "--duration", "2", "--lcm-url", lcm_netns, "--json"],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "WARNING" not in r.stderr and "gantry" not in r.stderr
+    res = json.loads(r.stdout)
+    assert res["artifacts"] == "artifacts/default" and res["gantry"] is False
+    assert res["events"] == ["accepted", "started", "finished"] and res["faults"] == []
+    assert res["stayed_up"] and res["pelvis_height_min"] > 0.65
 
 
 @pytest.mark.lcm
