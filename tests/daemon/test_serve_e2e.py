@@ -234,7 +234,9 @@ assert not any(m == "train" or m.startswith("train.") for m in sys.modules)
 
 
 def test_status_fields(lcm_netns, random_artifacts):
-    with DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
+    # the student in the loop while idle, so that its inference time is reported
+    policy_idle = ("--idle-control", "policy")
+    with DaemonProcess(random_artifacts, lcm_netns, extra=policy_idle, sim_args=GANTRY) as d:
         d.wait_state("IDLE", timeout=90)
         s = Client(lcm_netns).status()
         assert s.artifact == "random" and s.generator in ("ready", "generating")
