@@ -11,8 +11,8 @@ worker live in ``rgd.daemon.server``. States (values match ``status_t``)::
     any -> DAMP (fault or e-stop; latched until reset, which goes through STAND)
 
 IDLE holds the robot with ``idle_control``: ``stand`` ramps from the measured pose to home and
-holds it at the stand gains (a student that never learnt to stand on the idle latent sits
-down after its motion), ``policy`` runs the student on the idle prompt's latent.
+holds it at the stand gains (the students here never saw a standing clip, so what they do
+on the idle latent is untested), ``policy`` runs the student on the idle prompt's latent.
 """
 
 from __future__ import annotations

@@ -114,11 +114,11 @@ def tracking_metrics(paths, kind: str) -> dict:
         try:
             r = json.loads(Path(p).read_text())
             row = {k: r[k] for k in TRACKING_KEYS}
-            key = f"{r['mode']}/{r['latents']}"
-            if r["student"] != kind:
-                raise ExportError(f"{p}: measured a {r['student']} student, this one is {kind}")
+            key, measured = f"{r['mode']}/{r['latents']}", r["student"]
         except (OSError, ValueError, KeyError, TypeError) as e:
             raise ExportError(f"{p}: not an `rgd eval tracking --json` result ({e})") from None
+        if measured != kind:
+            raise ExportError(f"{p}: measured a {measured} student, this one is {kind}")
         row.update(data=r["data"], split=r["split"], measured_on=r["artifact"])
         out[key] = row
     lcm = out.get("through_lcm/generate")
