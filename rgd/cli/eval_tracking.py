@@ -9,7 +9,7 @@ import typer
 
 from rgd.cli.app import fail
 from rgd.cli.eval_group import eval_app
-from train.eval_tracking.config import EvalTrackingConfig
+from train.eval_tracking.config import EvalTeacherConfig, EvalTrackingConfig
 
 _H = EvalTrackingConfig.help
 
@@ -69,6 +69,51 @@ def tracking_cmd(
         fail(f"tracking evaluation failed: {e}", code=1)
     title = f"tracking: {res['artifact_name']} ({res['student']}, {res['mode']}, {res['split']})"
     Console().print(table(res, title))
+    for tag, p in res.get("videos", {}).items():
+        typer.echo(f"video ({tag}): {p}")
+    if cfg.json_path:
+        typer.echo(f"written: {cfg.json_path}")
+
+
+_HT = EvalTeacherConfig.help
+
+
+@eval_app.command("teacher")
+def teacher_cmd(
+    teacher: Annotated[str, typer.Option(help=_HT("teacher"))],
+    data: Annotated[str | None, typer.Option(help=_HT("data"))] = None,
+    split: Annotated[str | None, typer.Option(help=_HT("split"))] = None,
+    clips: Annotated[int | None, typer.Option(help=_HT("clips"))] = None,
+    physics: Annotated[str | None, typer.Option(help=_HT("physics"))] = None,
+    json_path: Annotated[str | None, typer.Option("--json", help=_HT("json_path"))] = None,
+    video_dir: Annotated[str | None, typer.Option(help=_HT("video_dir"))] = None,
+    preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
+    quiet: Annotated[bool, typer.Option("--quiet", help="No progress messages.")] = False,
+) -> None:
+    """A teacher checkpoint on held-out clips: success, E_mpjpe, E_mpkpe per family; JSON."""
+    from pydantic import ValidationError
+    from rich.console import Console
+
+    from rgd.config import preset as get_preset
+    from sim.g1_motion import MotionFileError
+    from train.eval_tracking.report import table
+
+    over = {"teacher": teacher, "data": data, "split": split, "clips": clips,
+            "physics": physics, "json_path": json_path, "video_dir": video_dir}  # fmt: skip
+    try:
+        cfg = get_preset("eval.teacher", preset, **{k: v for k, v in over.items() if v is not None})
+    except (KeyError, ValidationError) as e:
+        fail(f"invalid options: {e}")
+    from train.eval_tracking.teacher import run_eval_teacher
+
+    err = Console(stderr=True)
+    echo = (lambda m: None) if quiet else (lambda m: err.print(m, highlight=False))
+    try:
+        res = run_eval_teacher(cfg, echo=echo)
+    except (FileNotFoundError, MotionFileError, ValidationError, KeyError) as e:
+        fail(str(e))
+    hz = f"{res['physics_dt'] * 1e3:g} ms, {res['lowlevel_hz']:g} Hz"
+    Console().print(table(res, f"tracking: teacher {res['teacher']} ({res['split']}, {hz})"))
     for tag, p in res.get("videos", {}).items():
         typer.echo(f"video ({tag}): {p}")
     if cfg.json_path:

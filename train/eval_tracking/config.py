@@ -68,3 +68,38 @@ def _default() -> EvalTrackingConfig:
 @register_preset("eval.tracking", "paper")
 def _paper() -> EvalTrackingConfig:
     return EvalTrackingConfig(clips=None)
+
+
+class EvalTeacherConfig(RgdConfig):
+    """Track held-out clips with a teacher checkpoint (privileged, the reference given)."""
+
+    teacher: str = Field(
+        "runs/teacher", description="Teacher run folder, its teacher.pt or a checkpoint file."
+    )
+    data: str | None = Field(
+        None, description="Data folder (default: the one in the run's config.json)."
+    )
+    split: str = Field("test", description="Split list of the clips tracked.")
+    clips: int | None = Field(None, ge=1, description="Track at most this many clips.")
+    physics: Literal["sim", "run"] = Field(
+        "sim",
+        description="sim: rgd sim's physics (2 ms timestep, 500 Hz PD), the robot the daemon "
+        "drives; run: the physics the teacher trained with (its env.sim).",
+    )
+    json_path: str | None = Field(None, description="Write the results to this JSON.")
+    video_dir: str | None = Field(None, description="MP4s of the best and worst clip here.")
+
+
+@register_preset("eval.teacher", "quick")
+def _teacher_quick() -> EvalTeacherConfig:
+    return EvalTeacherConfig(clips=2)
+
+
+@register_preset("eval.teacher", "default")
+def _teacher_default() -> EvalTeacherConfig:
+    return EvalTeacherConfig(clips=32)
+
+
+@register_preset("eval.teacher", "paper")
+def _teacher_paper() -> EvalTeacherConfig:
+    return EvalTeacherConfig(clips=None)

@@ -1,0 +1,69 @@
+"""``rgd eval teacher``: a teacher run measured on held-out clips, on rgd sim's physics by
+default even when it trained on coarser physics, and on its own physics exactly as the
+in-training evaluation measures it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+
+from tests.conftest import rgd_exe
+from tests.teacher.conftest import quick_config
+from train.envs.config import TrackingEnvConfig
+from train.envs.motion_lib import MotionLibrary
+from train.eval_tracking.config import EvalTeacherConfig
+from train.eval_tracking.teacher import run_eval_teacher
+from train.teacher.checkpoint import load_teacher
+from train.teacher.evaluate import evaluate, teacher_act
+from train.teacher.runner import run_train_teacher
+
+
+@pytest.fixture(scope="module")
+def coarse_run(dataset, tmp_path_factory):
+    """A quick teacher trained on 5 ms physics with a 200 Hz low level."""
+    out = tmp_path_factory.mktemp("coarse") / "run"
+    cfg = quick_config(dataset, out, stage1_iters=2, stage2_iters=0, eval_every=0)
+    env = cfg.env.model_dump()
+    env["sim"].update(physics_dt=0.005, lowlevel_hz=200.0)
+    cfg = cfg.model_copy(update={"env": TrackingEnvConfig.model_validate(env)})
+    run_train_teacher(cfg)
+    return out
+
+
+def test_cli_finds_the_data_in_the_run_and_uses_the_sim_physics(coarse_run, tmp_path):
+    out = tmp_path / "t.json"
+    r = subprocess.run(
+        [*rgd_exe(), "eval", "teacher", "--teacher", str(coarse_run), "--preset", "quick",
+         "--json", str(out)],
+        capture_output=True, text=True, timeout=180,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads(out.read_text())
+    assert res["mode"] == "teacher" and res["split"] == "test" and res["clips"] == 1
+    assert (res["physics_dt"], res["lowlevel_hz"]) == (0.002, 500.0)
+    assert set(res["families"]) == {"squat_test"} and "squat_test" in r.stdout
+    assert 0.0 <= res["success"] <= 1.0 and res["e_mpkpe"] >= 0.0
+
+
+def test_own_physics_matches_the_in_training_evaluation(coarse_run, dataset):
+    res = run_eval_teacher(EvalTeacherConfig(teacher=str(coarse_run), physics="run"))
+    assert (res["physics_dt"], res["lowlevel_hz"]) == (0.005, 200.0)
+    policy, env = load_teacher(coarse_run)
+    lib = MotionLibrary.from_dir(dataset, "test")
+    (ref,) = evaluate(teacher_act(policy), lib, TrackingEnvConfig.model_validate(env))
+    assert res["success"] == float(ref.success)
+    assert res["e_mpkpe"] == pytest.approx(ref.e_mpkpe, abs=1e-9)
+    sim = run_eval_teacher(EvalTeacherConfig(teacher=str(coarse_run)))
+    assert sim["e_mpjpe"] != pytest.approx(res["e_mpjpe"], abs=1e-9)  # other physics ran
+
+
+def test_a_checkpoint_without_a_run_config_needs_data(coarse_run, tmp_path):
+    lone = tmp_path / "teacher.pt"
+    lone.write_bytes((coarse_run / "teacher.pt").read_bytes())
+    r = subprocess.run(
+        [*rgd_exe(), "eval", "teacher", "--teacher", str(lone), "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode != 0 and "pass --data" in r.stderr
