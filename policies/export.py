@@ -281,6 +281,61 @@ def _clear(out: Path) -> None:
         (out / name).unlink(missing_ok=True)
 
 
+def _write_student(
+    out: Path, student_module: DiffusionStudent | MLPStudent, ddim_steps: int | None, facts
+) -> tuple[int, dict[str, Any]]:
+    """``student.ts`` (parity-checked); returns its run-time DDIM steps and manifest section."""
+    student_module.eval()
+    steps = ddim_steps or student_module.cfg.ddim_steps
+    if isinstance(student_module, MLPStudent):
+        steps = 1  # no diffusion: one forward pass
+    elif not 1 <= steps <= student_module.cfg.train_timesteps:
+        raise ExportError(f"ddim_steps {steps} outside [1, {student_module.cfg.train_timesteps}]")
+    if student_module.cfg.history_dim != robot_fields(facts)["history_dim"]:
+        raise ExportError("student history_dim differs from the observation layout")
+    st = script_student(student_module, steps)
+    st = _save_and_reload(st, out / STUDENT_FILE)
+    check_student_parity(student_module, st)
+    return steps, _student_info(student_module, st)
+
+
+def _write_manifest(
+    out: Path,
+    sections: dict[str, Any],
+    files: list[str],
+    *,
+    name: str,
+    training_config: dict[str, Any] | None,
+    data_hash: str,
+    code_commit: str | None,
+    metrics: dict[str, Any] | None,
+    facts: G1Facts,
+    max_bytes: int | None,
+) -> Path:
+    """The manifest over ``files`` (already in ``out``), then the size limit and a read-back
+    the way the daemon reads it."""
+    manifest = {
+        "schema_version": SCHEMA_VERSION,
+        "name": name,
+        "created_utc": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+        **robot_fields(facts),
+        **sections,
+        "training_config": training_config or {},
+        "data_hash": data_hash,
+        "code_commit": code_commit if code_commit is not None else _code_commit(),
+        "metrics": metrics or {},
+        "files": {f: sha256_file(out / f) for f in files},
+    }
+    (out / MANIFEST_FILE).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    total = sum((out / f).stat().st_size for f in [*files, MANIFEST_FILE])
+    if max_bytes is not None and total > max_bytes:
+        raise ExportError(f"artifact is {total / 1e6:.1f} MB > {max_bytes / 1e6:.0f} MB")
+    m = read_manifest(out)  # read back the way the daemon does
+    check_manifest(m, facts)
+    check_files(m, out)
+    return out
+
+
 def export_artifact(
     out_dir: str | Path,
     student_module: DiffusionStudent | MLPStudent,
@@ -307,19 +362,8 @@ def export_artifact(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     _clear(out)
-    student_module.eval()
     generator_module.eval()
-    steps = ddim_steps or student_module.cfg.ddim_steps
-    if isinstance(student_module, MLPStudent):
-        steps = 1  # no diffusion: one forward pass
-    elif not 1 <= steps <= student_module.cfg.train_timesteps:
-        raise ExportError(f"ddim_steps {steps} outside [1, {student_module.cfg.train_timesteps}]")
-    if student_module.cfg.history_dim != robot_fields(facts)["history_dim"]:
-        raise ExportError("student history_dim differs from the observation layout")
-
-    st = script_student(student_module, steps)
-    st = _save_and_reload(st, out / STUDENT_FILE)
-    check_student_parity(student_module, st)
+    steps, student_info = _write_student(out, student_module, ddim_steps, facts)
 
     gsteps = sorted({*GENERATOR_TABLE_STEPS, generator_module.cfg.sampling_steps})
     gsteps = [k for k in gsteps if k <= generator_module.cfg.train_timesteps]
@@ -345,30 +389,63 @@ def export_artifact(
         }
 
     files = [STUDENT_FILE, GENERATOR_FILE] + ([DECODER_FILE] if dec_info else [])
-    manifest = {
-        "schema_version": SCHEMA_VERSION,
-        "name": name,
-        "created_utc": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        **robot_fields(facts),
-        "ddim_steps": steps,
-        "student": _student_info(student_module, st),
-        "generator": gen_info,
-        "decoder": dec_info,
-        "text_encoder": encoder_info(),
-        "training_config": training_config or {},
-        "data_hash": data_hash,
-        "code_commit": code_commit if code_commit is not None else _code_commit(),
-        "metrics": metrics or {},
-        "files": {f: sha256_file(out / f) for f in files},
-    }
-    (out / MANIFEST_FILE).write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
-    total = sum((out / f).stat().st_size for f in [*files, MANIFEST_FILE])
-    if max_bytes is not None and total > max_bytes:
-        raise ExportError(f"artifact is {total / 1e6:.1f} MB > {max_bytes / 1e6:.0f} MB")
-    m = read_manifest(out)  # read back the way the daemon does
+    sections = {"ddim_steps": steps, "student": student_info, "generator": gen_info,
+                "decoder": dec_info, "text_encoder": encoder_info()}  # fmt: skip
+    return _write_manifest(
+        out, sections, files, name=name, training_config=training_config, data_hash=data_hash,
+        code_commit=code_commit, metrics=metrics, facts=facts, max_bytes=max_bytes,
+    )  # fmt: skip
+
+
+def language_of(art_dir: str | Path, facts: G1Facts = G1) -> dict[str, Any]:
+    """The raw manifest of an artifact whose language side (``generator.ts``, ``decoder.ts``)
+    is to be reused, after the daemon's checks (robot facts, every file's sha256): a corrupt
+    or foreign artifact is refused here, naming the field or file."""
+    src = Path(art_dir)
+    m = read_manifest(src)
     check_manifest(m, facts)
-    check_files(m, out)
-    return out
+    check_files(m, src)
+    return json.loads((src / MANIFEST_FILE).read_text())
+
+
+def export_with_language(
+    out_dir: str | Path,
+    student_module: DiffusionStudent | MLPStudent,
+    language_dir: str | Path,
+    *,
+    name: str,
+    ddim_steps: int | None = None,
+    training_config: dict[str, Any] | None = None,
+    data_hash: str = "",
+    code_commit: str | None = None,
+    metrics: dict[str, Any] | None = None,
+    facts: G1Facts = G1,
+    max_bytes: int | None = MAX_ARTIFACT_BYTES,
+) -> Path:
+    """A new student beside the language side of an existing artifact: ``generator.ts`` and
+    ``decoder.ts`` are copied byte for byte with their manifest sections (and the text
+    encoder's), so a student trained on that generator's latents ships with it without the
+    runs it was trained from."""
+    import shutil
+
+    src, out = Path(language_dir), Path(out_dir)
+    if out.resolve() == src.resolve():
+        raise ExportError(f"{out}: the new artifact cannot overwrite its language source")
+    lang = language_of(src, facts)
+    out.mkdir(parents=True, exist_ok=True)
+    _clear(out)
+    steps, student_info = _write_student(out, student_module, ddim_steps, facts)
+    files = [STUDENT_FILE, GENERATOR_FILE]
+    shutil.copyfile(src / GENERATOR_FILE, out / GENERATOR_FILE)
+    if lang.get("decoder"):
+        shutil.copyfile(src / DECODER_FILE, out / DECODER_FILE)
+        files.append(DECODER_FILE)
+    sections = {"ddim_steps": steps, "student": student_info, "generator": lang["generator"],
+                "decoder": lang.get("decoder"), "text_encoder": lang["text_encoder"]}  # fmt: skip
+    return _write_manifest(
+        out, sections, files, name=name, training_config=training_config, data_hash=data_hash,
+        code_commit=code_commit, metrics=metrics, facts=facts, max_bytes=max_bytes,
+    )  # fmt: skip
 
 
 def random_modules(

@@ -56,7 +56,7 @@ def _config(preset: str, out: Path | None, resume: bool, fields: dict) -> Studen
 def student_cmd(
     teacher: Annotated[str, typer.Option(help=_H("teacher"))],
     data: Annotated[str, typer.Option(help=_H("data"))],
-    autoencoder: Annotated[str, typer.Option(help=_H("autoencoder"))],
+    autoencoder: Annotated[str | None, typer.Option(help=_H("autoencoder"))] = None,
     generator: Annotated[str | None, typer.Option(help=_H("generator"))] = None,
     kind: Annotated[
         str, typer.Option(help="Student: diffusion, mlp or explicit (reference-conditioned).")
@@ -86,8 +86,8 @@ def student_cmd(
               "generator": generator, "kind": kind, "latents": latents,
               "iterations": iterations, "num_envs": num_envs, "max_clips": max_clips,
               "seed": seed}  # fmt: skip
-    if generator is not None and latents is None:
-        fields["latents"] = "both"
+    if generator is not None and latents is None:  # both sources where there are two
+        fields["latents"] = "both" if autoencoder is not None else "generate"
     fields = {
         **{k: v for k, v in fields.items() if v is not None},
         **exclude_fields(exclude_families),

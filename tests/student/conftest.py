@@ -104,5 +104,10 @@ def quick_student_config(data, teacher, ae, out, **kw):
     import train.student.config  # noqa: F401
     from rgd.config import preset
 
-    base = {"data": str(data), "teacher": str(teacher), "autoencoder": str(ae), "out": str(out)}
+    base = {
+        "data": str(data),
+        "teacher": str(teacher),
+        "autoencoder": None if ae is None else str(ae),
+        "out": str(out),
+    }
     return preset("train.student", "quick", **{**base, **kw})

@@ -9,11 +9,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Literal
 
 from pydantic import Field, model_validator
 
 from policies.config import StudentConfig
+from policies.manifest import MANIFEST_FILE
 from rgd.config import RgdConfig, register_preset
 from train.data.heldout import ExcludeFamilies
 
@@ -52,9 +54,13 @@ class StudentTrainConfig(RgdConfig):
 
     teacher: str = Field("runs/teacher", description="Teacher run folder or checkpoint file.")
     data: str = Field("data/rgd", description="Data folder (rgd data build's OUT).")
-    autoencoder: str = Field("runs/autoencoder", description="Autoencoder run (its model.pt).")
+    autoencoder: str | None = Field(
+        None, description="Autoencoder run (its model.pt), for latents encoded from the clips."
+    )
     generator: str | None = Field(
-        None, description="Generator run: latents also generated from the captions."
+        None,
+        description="Generator run, or an artifact folder whose generator.ts is used as "
+        "shipped (e.g. artifacts/default): latents generated from the captions.",
     )
     latents: Literal["encode", "generate", "both"] = Field(
         "encode",
@@ -85,6 +91,20 @@ class StudentTrainConfig(RgdConfig):
         if self.latents != "encode" and self.generator is None:
             raise ValueError(f"latents {self.latents!r} needs a generator run")
         return self
+
+    @property
+    def needs_autoencoder(self) -> bool:
+        """Latents encoded from the clips (an explicit-reference student reads none)."""
+        return self.net.kind != "explicit" and self.latents != "generate"
+
+    @property
+    def generator_artifact(self) -> bool:
+        """``generator`` names an artifact folder (used as shipped), not a generator run."""
+        return self.generator is not None and is_artifact_dir(self.generator)
+
+
+def is_artifact_dir(path: str | Path) -> bool:
+    return (Path(path) / MANIFEST_FILE).is_file()
 
 
 def _quick_net() -> StudentConfig:

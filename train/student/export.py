@@ -3,10 +3,11 @@
 The student is refused when the observation layout it was trained against (recorded in
 ``student.pt``) differs from this build's (``policies.observation.layout_manifest``): the
 daemon would feed it a history it never saw. The generator is the ``--generator`` run's
-(with its autoencoder's decoder); without one, an untrained generator of the preset's size
-stands in and the manifest's ``training_config.generator`` says so plainly (the language side
-re-exports with its trained generator). The manifest carries the student's training config,
-the hash of the motion data it was trained on and the code commit.
+(with its autoencoder's decoder), or an artifact's ``generator.ts`` and ``decoder.ts`` copied
+as they are (``policies.export.export_with_language``); without one, an untrained generator
+of the preset's size stands in and the manifest's ``training_config.generator`` says so
+plainly (the language side re-exports with its trained generator). The manifest carries the
+student's training config, the hash of the motion data it was trained on and the code commit.
 """
 
 from __future__ import annotations
@@ -17,11 +18,18 @@ from pathlib import Path
 import torch
 
 from policies.config import StudentConfig
-from policies.export import ExportError, export_artifact, random_modules
-from policies.manifest import robot_fields
+from policies.export import (
+    ExportError,
+    export_artifact,
+    export_with_language,
+    language_of,
+    random_modules,
+)
+from policies.manifest import GENERATOR_FILE, robot_fields
 from policies.student import build_student
 from train.language.export import generation_metrics
 from train.language.report import RESULT_JSON
+from train.student.config import is_artifact_dir
 from train.student.runner import STUDENT_FILE
 from train.teacher.checkpoint import teacher_excluded_families
 
@@ -64,42 +72,92 @@ def export_student(
 ) -> Path:
     """Write ``out`` (default ``RUN/artifact``) from ``RUN/student.pt``; returns it. The
     generator is ``generator`` if given (a student trained on encoded latents gets the
-    language side's generator this way), else the run's own ``--generator``. ``tracking``:
-    ``rgd eval tracking --json`` files of this student, written into ``manifest.metrics``
-    with the generator run's generation metrics."""
-    from train.language.models import build_autoencoder, load_generator, read_model
-
+    language side's generator this way), else the run's own ``--generator``; either may be
+    an artifact folder, whose generator and decoder are then shipped as they are.
+    ``tracking``: ``rgd eval tracking --json`` files of this student, written into
+    ``manifest.metrics`` with the generator's generation metrics."""
     run = Path(run_dir)
     student, blob = load_student(run / STUDENT_FILE)
     check_layout(blob.get("layout", {}), student.cfg.history_dim)
     tc = blob["train_config"]
     training = {
         "student": tc, "iteration": blob["iteration"], "teacher": tc["teacher"],
-        "latent_sources": blob.get("latent_sources"), "autoencoder_run": tc["autoencoder"],
+        "latent_sources": blob.get("latent_sources"), "autoencoder_run": tc.get("autoencoder"),
     }  # fmt: skip
-    ae_state = read_model(tc["autoencoder"], "autoencoder")
     held = {"student": list(tc.get("exclude_families", [])),
-            "teacher": teacher_excluded_families(tc["teacher"]),
-            "autoencoder": _excluded(ae_state)}  # fmt: skip
-    gen_run = str(generator) if generator is not None else tc.get("generator")
+            "teacher": teacher_excluded_families(tc["teacher"])}  # fmt: skip
+    gen_src = str(generator) if generator is not None else tc.get("generator")
+    metrics = tracking_metrics(tracking, student.cfg.kind)
+    art = Path(out) if out is not None else run / "artifact"
+    common = {"name": name or f"student-{student.cfg.kind}", "data_hash": blob["data_hash"]}
+    if gen_src and is_artifact_dir(gen_src):
+        lang = artifact_language(gen_src, blob, run)
+        ltc = lang.get("training_config") or {}
+        src_held = ltc.get("excluded_families") or {}
+        training.update(
+            generator=gen_src, generator_artifact=lang["name"],
+            generator_run=ltc.get("generator"), generator_step=ltc.get("generator_step"),
+            autoencoder_run=training["autoencoder_run"] or ltc.get("autoencoder_run"),
+        )  # fmt: skip
+        held.update(autoencoder=list(src_held.get("autoencoder", [])),
+                    generator=list(src_held.get("generator", [])))  # fmt: skip
+        training["excluded_families"] = held
+        if (lang.get("metrics") or {}).get("generation"):
+            metrics["generation"] = lang["metrics"]["generation"]
+        return export_with_language(
+            art, student, gen_src, training_config=training, metrics=metrics, **common
+        )
+    return _export_with_runs(student, tc, gen_src, training, held, metrics, art, common)
+
+
+def _export_with_runs(student, tc, gen_run, training, held, metrics, art, common) -> Path:
+    """The language side from the generator and autoencoder runs (re-exported)."""
+    from train.language.models import build_autoencoder, load_generator, read_model
+
+    ae_state = read_model(tc["autoencoder"], "autoencoder") if tc.get("autoencoder") else None
     if gen_run:
         gen, ae, st = load_generator(gen_run)
-        same_latents(st["autoencoder"], ae_state, gen_run, tc["autoencoder"])
+        if ae_state is not None:
+            same_latents(st["autoencoder"], ae_state, gen_run, tc["autoencoder"])
         training.update(generator=gen_run, generator_step=st.get("step"))
+        held["autoencoder"] = _excluded(ae_state or st["autoencoder"])
         held["generator"] = _excluded(st)
+        metrics.update(generation_metrics(Path(gen_run) / "eval" / RESULT_JSON))
     else:
         gen = random_modules("default", seed=0)[1]
-        ae = build_autoencoder(ae_state)
+        ae = build_autoencoder(ae_state) if ae_state is not None else None
+        held["autoencoder"] = _excluded(ae_state) if ae_state is not None else []
         training["generator"] = PLACEHOLDER_GENERATOR
     training["excluded_families"] = held
-    metrics = tracking_metrics(tracking, student.cfg.kind)
-    if gen_run:
-        metrics.update(generation_metrics(Path(gen_run) / "eval" / RESULT_JSON))
-    art = Path(out) if out is not None else run / "artifact"
-    return export_artifact(
-        art, student, gen, ae, name=name or f"student-{student.cfg.kind}",
-        training_config=training, data_hash=blob["data_hash"], metrics=metrics,
-    )  # fmt: skip
+    return export_artifact(art, student, gen, ae, training_config=training, metrics=metrics,
+                           **common)  # fmt: skip
+
+
+def artifact_language(art_dir: str, blob: dict, run: Path) -> dict:
+    """The manifest of the artifact whose generator a student is to ship with, once it is
+    certain the student reads that generator's latents: trained on latents it generated
+    (the same ``generator.ts``, by sha256), or an explicit-reference student (which needs
+    its decoder). Anything else is refused, naming both."""
+    lang = language_of(art_dir)
+    mine = lang["files"][GENERATOR_FILE]
+    kind = blob["net"].get("kind")
+    if kind == "explicit":
+        if not lang.get("decoder"):
+            raise ExportError(f"{art_dir}: no decoder.ts; the explicit pipeline decodes latents")
+        return lang
+    sources = blob.get("latent_sources") or []
+    if "encode" in sources:
+        raise ExportError(
+            f"{run} was trained on latents encoded by autoencoder "
+            f"{blob['train_config'].get('autoencoder')}; the generator of {art_dir} may speak "
+            "another latent language: train the student on it (--generator DIR --latents generate)"
+        )
+    if blob.get("generator_sha256") != mine:
+        raise ExportError(
+            f"{run} was trained on the latents of generator.ts sha256 "
+            f"{blob.get('generator_sha256')}, {art_dir} ships {mine}"
+        )
+    return lang
 
 
 LCM_SUCCESS_GOAL = 0.85

@@ -127,6 +127,16 @@ def export_generator(generator_run: str | Path, out: Path) -> Path:
     )  # fmt: skip
 
 
+def generator_sha256(art_dir: Path) -> str:
+    """The sha256 of an artifact's ``generator.ts`` as its manifest records it: which
+    generator made a student's latents (an export beside another one is refused)."""
+    import json
+
+    from policies.manifest import GENERATOR_FILE, MANIFEST_FILE
+
+    return json.loads((Path(art_dir) / MANIFEST_FILE).read_text())["files"][GENERATOR_FILE]
+
+
 def generate_clip_latents(
     art_dir: Path, motions: list[G1Motion], variants: int, seed: int
 ) -> list[list[np.ndarray]]:

@@ -32,7 +32,12 @@ from train.student.dagger import (
     imitation_loss,
     update,
 )
-from train.student.latents import build_latents, export_generator
+from train.student.latents import (
+    LatentError,
+    build_latents,
+    export_generator,
+    generator_sha256,
+)
 from train.teacher import checkpoint as ck
 from train.teacher.runner import TrainingStopped, _Stop
 
@@ -80,7 +85,10 @@ class StudentTrainer:
         self.lib = MotionLibrary.from_motions(self.motions)
         self.data_hash = data_hash([p for p, _ in sel])
         self.explicit = cfg.net.kind == "explicit"
-        self.ae, _ = load_autoencoder(cfg.autoencoder)
+        if cfg.needs_autoencoder and cfg.autoencoder is None:
+            raise LatentError(f"latents {cfg.latents!r} need --autoencoder (an autoencoder run)")
+        self.ae = load_autoencoder(cfg.autoencoder)[0] if cfg.needs_autoencoder else None
+        self.generator_sha256: str | None = None  # the generator.ts that made the latents
         self.latents = None if self.explicit else self._latents()
         torch.manual_seed(cfg.seed)
         self.student = build_student(cfg.net)
@@ -114,10 +122,13 @@ class StudentTrainer:
     def _latents(self):
         cfg = self.cfg
         art = None
-        if cfg.latents != "encode":
+        if cfg.latents != "encode" and cfg.generator_artifact:
+            art = Path(cfg.generator)  # as shipped: its files are checked when it loads
+        elif cfg.latents != "encode":
             art = self.run_dir / "latents" / "generator"
             if not (art / "manifest.json").is_file():
                 export_generator(cfg.generator, art)
+        self.generator_sha256 = generator_sha256(art) if art is not None else None
         return build_latents(
             cfg.data, self.motions, self.ae, cfg.latents, art, cfg.generated_variants, cfg.seed,
             self.lib.fps,
@@ -232,7 +243,8 @@ class StudentTrainer:
             {"net": self.cfg.net.model_dump(mode="json"), "state_dict": self.student.state_dict(),
              "iteration": self.iteration, "layout": layout_manifest(),
              "train_config": self.cfg.model_dump(mode="json"), "data_hash": self.data_hash,
-             "latent_sources": list(self.latents.sources) if self.latents else ["reference"]},
+             "latent_sources": list(self.latents.sources) if self.latents else ["reference"],
+             "generator_sha256": self.generator_sha256},
             p,
         )  # fmt: skip
         return p
