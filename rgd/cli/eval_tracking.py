@@ -14,6 +14,38 @@ from train.eval_tracking.config import EvalTeacherConfig, EvalTrackingConfig
 _H = EvalTrackingConfig.help
 
 
+def _config(kind: str, preset: str, over: dict):
+    """The ``kind`` preset with the options given (None: not given); bad ones end the command."""
+    from pydantic import ValidationError
+
+    import train.eval_tracking.config  # noqa: F401  (registers the presets)
+    from rgd.config import preset as get_preset
+
+    try:
+        return get_preset(kind, preset, **{k: v for k, v in over.items() if v is not None})
+    except (KeyError, ValidationError) as e:
+        fail(f"invalid options: {e}")
+
+
+def _echo(quiet: bool):
+    from rich.console import Console
+
+    err = Console(stderr=True)
+    return (lambda m: None) if quiet else (lambda m: err.print(m, highlight=False))
+
+
+def _report(res: dict, title: str, json_path: str | None) -> None:
+    from rich.console import Console
+
+    from train.eval_tracking.report import table
+
+    Console().print(table(res, title))
+    for tag, p in res.get("videos", {}).items():
+        typer.echo(f"video ({tag}): {p}")
+    if json_path:
+        typer.echo(f"written: {json_path}")
+
+
 @eval_app.command("tracking")
 def tracking_cmd(
     artifacts: Annotated[str, typer.Option(help=_H("artifacts"))],
@@ -35,14 +67,8 @@ def tracking_cmd(
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress messages.")] = False,
 ) -> None:
     """Success, E_mpjpe (rad) and E_mpkpe (m) overall and per family; JSON; MP4s."""
-    from pydantic import ValidationError
-    from rich.console import Console
-
-    import train.eval_tracking.config  # noqa: F401  (registers the presets)
     from policies.manifest import ArtifactError
-    from rgd.config import preset as get_preset
     from sim.g1_motion import MotionFileError
-    from train.eval_tracking.report import table
     from train.language.models import ModelFileError
     from train.student.latents import LatentError
 
@@ -51,28 +77,17 @@ def tracking_cmd(
             "autoencoder": autoencoder, "reference": reference, "retarget": retarget,
             "seed": seed, "gantry": gantry or None,
             "lcm_url": lcm_url, "log_dir": log_dir}  # fmt: skip
-    try:
-        cfg = get_preset(
-            "eval.tracking", preset, **{k: v for k, v in over.items() if v is not None}
-        )
-    except (KeyError, ValidationError) as e:
-        fail(f"invalid options: {e}")
+    cfg = _config("eval.tracking", preset, over)
     from train.eval_tracking.runner import run_eval_tracking
 
-    err = Console(stderr=True)
-    echo = (lambda m: None) if quiet else (lambda m: err.print(m, highlight=False))
     try:
-        res = run_eval_tracking(cfg, echo=echo)
+        res = run_eval_tracking(cfg, echo=_echo(quiet))
     except (FileNotFoundError, MotionFileError, ArtifactError, ModelFileError, LatentError) as e:
         fail(str(e))
     except (RuntimeError, TimeoutError) as e:
         fail(f"tracking evaluation failed: {e}", code=1)
     title = f"tracking: {res['artifact_name']} ({res['student']}, {res['mode']}, {res['split']})"
-    Console().print(table(res, title))
-    for tag, p in res.get("videos", {}).items():
-        typer.echo(f"video ({tag}): {p}")
-    if cfg.json_path:
-        typer.echo(f"written: {cfg.json_path}")
+    _report(res, title, cfg.json_path)
 
 
 _HT = EvalTeacherConfig.help
@@ -92,29 +107,17 @@ def teacher_cmd(
 ) -> None:
     """A teacher checkpoint on held-out clips: success, E_mpjpe, E_mpkpe per family; JSON."""
     from pydantic import ValidationError
-    from rich.console import Console
 
-    from rgd.config import preset as get_preset
     from sim.g1_motion import MotionFileError
-    from train.eval_tracking.report import table
 
     over = {"teacher": teacher, "data": data, "split": split, "clips": clips,
             "physics": physics, "json_path": json_path, "video_dir": video_dir}  # fmt: skip
-    try:
-        cfg = get_preset("eval.teacher", preset, **{k: v for k, v in over.items() if v is not None})
-    except (KeyError, ValidationError) as e:
-        fail(f"invalid options: {e}")
+    cfg = _config("eval.teacher", preset, over)
     from train.eval_tracking.teacher import run_eval_teacher
 
-    err = Console(stderr=True)
-    echo = (lambda m: None) if quiet else (lambda m: err.print(m, highlight=False))
     try:
-        res = run_eval_teacher(cfg, echo=echo)
+        res = run_eval_teacher(cfg, echo=_echo(quiet))
     except (FileNotFoundError, MotionFileError, ValidationError, KeyError) as e:
         fail(str(e))
     hz = f"{res['physics_dt'] * 1e3:g} ms, {res['lowlevel_hz']:g} Hz"
-    Console().print(table(res, f"tracking: teacher {res['teacher']} ({res['split']}, {hz})"))
-    for tag, p in res.get("videos", {}).items():
-        typer.echo(f"video ({tag}): {p}")
-    if cfg.json_path:
-        typer.echo(f"written: {cfg.json_path}")
+    _report(res, f"tracking: teacher {res['teacher']} ({res['split']}, {hz})", cfg.json_path)
