@@ -59,3 +59,14 @@ def test_cli_names_the_bad_file(tmp_path):
     )  # fmt: skip
     assert r.returncode == 2
     assert "stand.npz" in r.stderr
+
+
+def test_family_from_metadata_from_the_name_or_unknown():
+    from dataclasses import replace
+
+    from train.envs.motion_lib import motion_family
+
+    m = standing(0.5, name="walk_forward_00003")
+    assert motion_family(m) == "walk_forward_00003"  # meta.family (the helper sets it)
+    assert motion_family(replace(m, meta={})) == "walk_forward"
+    assert motion_family(replace(m, name="012314", meta={"family": None})) == "?"

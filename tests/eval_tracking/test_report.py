@@ -53,12 +53,6 @@ def test_clip_that_never_ran_is_a_failure_and_json_stays_valid(tmp_path):
     write_json(res, tmp_path / "r.json")  # allow_nan=False: no NaN/inf reach the file
 
 
-def test_clips_of_no_known_family_are_listed_as_question_mark(tmp_path):
-    res = aggregate([_clip("012314", False, 0.3, 0.1, failed_at=10)], [None])
-    assert list(res["families"]) == ["?"] and res["per_clip"][0]["family"] == "?"
-    write_json(res, tmp_path / "r.json")
-
-
 def test_best_and_worst():
     clips = [_clip("ok_big", True, 0.1, 0.09), _clip("fail_early", False, 0.2, 0.1,
              failed_at=10), _clip("ok_small", True, 0.1, 0.03), _clip("fail_late", False, 0.2,

@@ -43,8 +43,11 @@ def motion_paths(data: str | Path, split: str | None = None) -> list[Path]:
 
 
 def motion_family(m: G1Motion) -> str:
-    """A clip's motion family: ``meta.family``, else its name without the trailing index."""
-    return str(m.meta.get("family", m.name.rsplit("_", 1)[0]))
+    """A clip's motion family: ``meta.family``, else its name without the trailing index;
+    "?" for a clip whose metadata says it has none (imported data)."""
+    if "family" in m.meta:
+        return str(m.meta["family"]) if m.meta["family"] else "?"
+    return m.name.rsplit("_", 1)[0]
 
 
 def select_motions(

@@ -64,7 +64,6 @@ def aggregate(clips: list[ClipMetrics], families: list[str]) -> dict:
     """Overall and per-family summaries (``summarize``) plus per-clip rows."""
     if len(clips) != len(families):
         raise ValueError("one family per clip")
-    families = [f or "?" for f in families]  # a clip of no known family (imported data)
     by_fam: dict[str, list[ClipMetrics]] = {}
     for c, f in zip(clips, families, strict=True):
         by_fam.setdefault(f, []).append(c)
