@@ -134,6 +134,35 @@ def test_deviation_beyond_threshold_terminates(lib):
     env.close()
 
 
+def _steps_until_terminated(lib, **term) -> int | None:
+    """Knock the G1 over from the standing clip (zero residual at the G1's gains, a hard
+    sideways shove) with a deviation threshold too loose to end it and no absolute height
+    limit; the step it ends at."""
+    cfg = TerminationConfig(start_m=10.0, end_m=10.0, schedule="fixed", min_height_m=0.0, **term)
+    env = make(lib, num_envs=1, termination=cfg)
+    env.set_fixed_starts([(0, 0)])
+    env.reset()
+    env.batch.push(0, np.array([0.0, 2.5, 0.0]))
+    try:
+        for k in range(120):
+            res = env.step(np.zeros((1, 23)))
+            if res.terminated[0] or res.truncated[0]:
+                return k if res.terminated[0] else None
+            z = env.batch.gather()["qpos"][0, 2]
+        assert z < 0.35  # lying on the floor
+        return None
+    finally:
+        env.close()
+
+
+def test_a_fallen_robot_ends_its_episode_even_under_a_loose_deviation_threshold(lib):
+    assert _steps_until_terminated(lib, max_drop_m=None, max_tilt_rad=None) is None
+    by_height = _steps_until_terminated(lib, max_tilt_rad=None)
+    by_tilt = _steps_until_terminated(lib, max_drop_m=None)
+    assert by_height is not None and by_tilt is not None
+    assert by_tilt < by_height  # it tips over before its pelvis is 0.4 m down
+
+
 def test_nan_action_names_the_environment(lib):
     env = make(lib, num_envs=3)
     a = np.zeros((3, 23))

@@ -46,6 +46,20 @@ class TerminationConfig(RgdConfig):
     min_height_m: float = Field(
         0.15, ge=0.0, description="Also end if the pelvis is below this height [m] (fallen)."
     )
+    max_drop_m: float | None = Field(
+        0.4,
+        gt=0.0,
+        description="Also end if the pelvis is this far below the reference's [m] (fallen: "
+        "lying, the G1's pelvis is at 0.16-0.2 m, above min_height_m, and a loose deviation "
+        "threshold let such episodes go on); None: off.",
+    )
+    max_tilt_rad: float | None = Field(
+        1.0,
+        gt=0.0,
+        le=3.2,
+        description="Also end if the pelvis's up axis is this far from the reference's [rad] "
+        "(fallen over, any direction; relative, so a backflip's own rotation is not); None: off.",
+    )
 
     @model_validator(mode="after")
     def _check(self):

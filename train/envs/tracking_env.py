@@ -20,6 +20,7 @@ import numpy as np
 from policies.observation import ACTION_SCALE, CONTROL_HZ, q_to_action, reference
 from sim.batch import G1SimBatch, PDCommand
 from sim.g1_facts import G1
+from sim.geometry import quat_to_mat
 from train.envs import observations as ob
 from train.envs import rewards as rw
 from train.envs.assist import reference_guides
@@ -273,12 +274,24 @@ class TrackingEnv:
         elif self.cfg.assist.enabled:
             self.batch.set_guides([None] * self.n)
 
+    def _fallen(self, qpos: np.ndarray, r: dict) -> np.ndarray:
+        """Pelvis below ``min_height_m``, or ``max_drop_m`` below the reference's, or its up
+        axis ``max_tilt_rad`` from the reference's."""
+        t = self.cfg.termination
+        fallen = qpos[:, 2] < t.min_height_m
+        if t.max_drop_m is not None:
+            fallen |= r["root_pos"][:, 2] - qpos[:, 2] > t.max_drop_m
+        if t.max_tilt_rad is not None:
+            up, up_ref = quat_to_mat(qpos[:, 3:7])[:, :, 2], quat_to_mat(r["root_quat"])[:, :, 2]
+            fallen |= np.arccos(np.clip((up * up_ref).sum(1), -1.0, 1.0)) > t.max_tilt_rad
+        return fallen
+
     def _after_step(self, s: dict) -> StepResult:
         ix, n = self.batch.idx, self.n
         q, dq = s["qpos"][:, ix.qpos_adr], s["qvel"][:, ix.dof_adr]
         r = self.ref(0)
         dev = np.linalg.norm(s["keybody_pos"] - r["keybody"], axis=-1).mean(1)
-        fallen = s["qpos"][:, 2] < self.cfg.termination.min_height_m
+        fallen = self._fallen(s["qpos"], r)
         terminated = (dev > self.threshold) | fallen | s["unstable"]
         end = self.frame >= self.lib.length[self.clip] - 1
         cap = self.steps * self.dt >= self.cfg.max_episode_s

@@ -38,7 +38,12 @@ def eval_env_config(cfg: TrackingEnvConfig, num_envs: int) -> TrackingEnvConfig:
             "dr": DRConfig(enabled=False).model_dump(),
             "assist": AssistConfig().model_dump(),  # never measured with the guide
             "termination": TerminationConfig(
-                start_m=10.0, end_m=10.0, schedule="fixed", min_height_m=0.0
+                start_m=10.0,
+                end_m=10.0,
+                schedule="fixed",
+                min_height_m=0.0,
+                max_drop_m=None,
+                max_tilt_rad=None,
             ).model_dump(),
             "max_episode_s": 1e6,
         }
