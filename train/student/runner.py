@@ -122,13 +122,17 @@ class StudentTrainer:
     def _latents(self):
         cfg = self.cfg
         art = None
-        if cfg.latents != "encode" and cfg.generator_artifact:
-            art = Path(cfg.generator)  # as shipped: its files are checked when it loads
-        elif cfg.latents != "encode":
-            art = self.run_dir / "latents" / "generator"
+        if cfg.latents != "encode":
+            # a shipped artifact as it is (its files are checked when it loads), else the run's
+            # generator exported once into this run
+            art = (
+                Path(cfg.generator)
+                if cfg.generator_artifact
+                else self.run_dir / "latents" / "generator"
+            )
             if not (art / "manifest.json").is_file():
                 export_generator(cfg.generator, art)
-        self.generator_sha256 = generator_sha256(art) if art is not None else None
+            self.generator_sha256 = generator_sha256(art)
         return build_latents(
             cfg.data, self.motions, self.ae, cfg.latents, art, cfg.generated_variants, cfg.seed,
             self.lib.fps,
