@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
@@ -82,9 +83,13 @@ def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_p
     assert all({"e_key", "e_dof", "e", "kept"} <= set(r) for r in filt["all"])
     assert (tmp_path / "teacher.pt").is_file()
     assert list((tmp_path / "tb").iterdir())
-    from train.teacher.curves import load_rows, plot, table
+    from train.teacher.curves import clip_grid, load_rows, plot, plot_clips, table
 
     assert plot([tmp_path]).stat().st_size > 1000
+    names, its, grid = clip_grid(tmp_path)
+    assert list(its) == [3] and grid.shape == (len(names), 1) and len(names) >= 1
+    assert np.all((grid >= 0) & (grid <= 1))
+    assert plot_clips(tmp_path, tmp_path / "clips.png").stat().st_size > 1000
     assert plot([tmp_path, tmp_path], tmp_path / "cmp.png").stat().st_size > 1000
     assert table(load_rows(tmp_path), every=2).count("\n") == 2
 

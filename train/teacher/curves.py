@@ -2,6 +2,7 @@
 
 python -m train.teacher.curves runs/NAME             # writes runs/NAME/curves.png, a table
 python -m train.teacher.curves runs/A runs/B --out cmp.png   # runs overlaid, by name
+python -m train.teacher.curves runs/NAME --clips clips.png   # per held-out clip, per evaluation
 """
 
 from __future__ import annotations
@@ -80,6 +81,45 @@ def plot(run_dirs: list[str | Path], out: str | Path | None = None) -> Path:
     return out
 
 
+def clip_grid(run_dir: str | Path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """From the run's ``eval/eval_*.json``: clip names, evaluated iterations and the (clips,
+    evaluations) share of each clip tracked before it failed (1: success)."""
+    files = sorted((Path(run_dir) / "eval").glob("eval_*.json"))
+    if not files:
+        raise FileNotFoundError(f"{run_dir}: no eval/eval_*.json (the run evaluated nothing)")
+    evals = [json.loads(f.read_text())["clips"] for f in files]
+    names = sorted({c["name"] for e in evals for c in e})
+    grid = np.full((len(names), len(evals)), np.nan)
+    for j, clips in enumerate(evals):
+        for c in clips:
+            done = c["frames"] if c["failed_at"] is None else c["failed_at"]
+            grid[names.index(c["name"]), j] = done / max(c["frames"], 1)
+    its = np.array([int(f.stem.split("_")[-1]) for f in files])
+    return names, its, grid
+
+
+def plot_clips(run_dir: str | Path, out: str | Path) -> Path:
+    """Heat map of ``clip_grid``: which held-out clips a run learnt, and when."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names, its, grid = clip_grid(run_dir)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.12 * len(its) + 3), 0.22 * len(names) + 1.5))
+    im = ax.imshow(grid, aspect="auto", cmap="viridis", vmin=0.0, vmax=1.0, interpolation="none")
+    ax.set_yticks(range(len(names)), names, fontsize=7)
+    step = max(1, len(its) // 12)
+    ax.set_xticks(range(0, len(its), step), [str(i) for i in its[::step]], fontsize=7)
+    ax.set_xlabel("iteration")
+    ax.set_title(f"{Path(run_dir).name}: share of each held-out clip tracked (1 = success)")
+    fig.colorbar(im, ax=ax, fraction=0.03)
+    fig.tight_layout()
+    fig.savefig(out, dpi=80)
+    plt.close(fig)
+    return Path(out)
+
+
 def table(rows: list[dict], every: int = 100) -> str:
     """Windowed means (``every`` iterations) of the headline numbers."""
     keys = ("episode/return", "episode/length_s", "episode/fail_rate", "curriculum/threshold_m",
@@ -104,7 +144,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("runs", nargs="+", help="Run folders (with metrics.jsonl).")
     ap.add_argument("--out", help="Figure path (default: the first run's curves.png).")
+    ap.add_argument("--clips", help="Also write the first run's per-clip heat map here.")
     args = ap.parse_args()
+    if args.clips:
+        print(f"clips: {plot_clips(args.runs[0], args.clips)}")
     for run in args.runs:
         print(f"{run}\n{table(load_rows(run))}")
     print(f"plot: {plot(args.runs, args.out)}")
