@@ -214,3 +214,27 @@ def test_pushes_change_the_root_velocity_by_at_most_the_push(lib):
     assert a.next_push[0] == pytest.approx(8.0)
     a.close()
     b.close()
+
+
+def test_anchor_body_frame_pays_posture_after_a_drift(lib):
+    """The same shove (the robot slides off the reference, and tips a little): the
+    world-frame key-point reward drops with the drift, the anchor-frame one loses under a
+    third of that (what it still loses is the posture)."""
+    from train.envs.config import RewardConfig
+
+    paid = {}
+    for frame in ("world", "anchor"):
+        env = make(lib, num_envs=1, rewards=RewardConfig(body_frame=frame))
+        env.set_fixed_starts([(0, 0)])
+        env.reset()
+        env.batch.push(0, np.array([1.0, 0.0, 0.0]))
+        try:
+            terms = [env.step(np.zeros((1, 23))).terms["keypoint_pos"][0] for _ in range(6)]
+            drift = np.linalg.norm(
+                env.batch.gather()["qpos"][0, :2] - env.ref(0)["root_pos"][0, :2]
+            )
+        finally:
+            env.close()
+        paid[frame] = terms[-1]
+    assert drift > 0.1
+    assert 1.0 - paid["anchor"] < (1.0 - paid["world"]) / 3.0

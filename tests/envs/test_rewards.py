@@ -123,3 +123,51 @@ def test_perfect_tracking_scores_one():
     for k in ("root_vel", "root_vel_dir", "root_ang_vel", "keypoint_pos", "feet_pos",
               "joint_pos", "joint_vel"):  # fmt: skip
         assert rw.TERMS[k](x, C)[0] == pytest.approx(1.0)
+
+
+def test_anchor_frame_forgives_drift_but_not_posture_or_height():
+    """On the real model: the reference pose moved 0.4 m and turned 0.7 rad is, in the anchor
+    frame, the reference (full key-point reward); in the world frame it is far off. A robot
+    0.1 m lower than the reference stays 0.1 m off in both frames."""
+    import mujoco
+
+    from sim.g1_model import build_g1_model, index_model, set_pose
+    from sim.geometry import quat_mul
+
+    m = build_g1_model()
+    d, ix = mujoco.MjData(m), index_model(m)
+    q = G1.home_q.copy()
+    q[KNEE] += 0.4
+    q[J("left_shoulder_pitch_joint")] -= 0.8
+
+    def bodies(pos, quat) -> np.ndarray:
+        set_pose(m, d, ix, q=q, root_pos=np.array(pos), root_quat=np.array(quat))
+        return d.xpos[ix.keybody_ids].copy()[None]
+
+    ref_pos, ref_quat = [0.3, -0.2, 0.75], rw_quat(0.2, tilt=0.1)
+    ref = bodies(ref_pos, ref_quat)
+    moved_pos = [0.7, -0.2, 0.75]
+    moved_quat = quat_mul(rw_quat(0.7), ref_quat)  # turned about the vertical
+    moved = bodies(moved_pos, moved_quat)
+    args = (np.array([ref_pos]), ref_quat[None], np.array([moved_pos]), moved_quat[None])
+    aligned = rw.anchor_aligned(ref, *args)
+    np.testing.assert_allclose(aligned, moved, atol=1e-9)
+    x = state()
+    x.keybody_pos, x.ref_keybody_pos = moved, aligned
+    assert rw.keypoint_pos(x, C)[0] == pytest.approx(1.0)
+    x.ref_keybody_pos = ref
+    assert rw.keypoint_pos(x, C)[0] < 0.3
+    low_pos = [0.7, -0.2, 0.65]
+    low = bodies(low_pos, moved_quat)
+    low_args = (np.array([ref_pos]), ref_quat[None], np.array([low_pos]), moved_quat[None])
+    err = np.linalg.norm(low - rw.anchor_aligned(ref, *low_args), axis=-1)
+    np.testing.assert_allclose(err, 0.1, atol=1e-9)
+
+
+def rw_quat(yaw: float, tilt: float = 0.0) -> np.ndarray:
+    """A w-x-y-z quaternion: yaw about z after a pitch ``tilt`` about y."""
+    from sim.geometry import quat_mul
+
+    qz = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+    qy = np.array([math.cos(tilt / 2), 0.0, math.sin(tilt / 2), 0.0])
+    return quat_mul(qz, qy)

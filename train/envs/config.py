@@ -148,6 +148,13 @@ class RewardConfig(RgdConfig):
     )
     max_foot_force: float = Field(500.0, gt=0.0, description="Foot force allowance [N].")
     stumble_ratio: float = Field(5.0, gt=0.0, description="Horizontal/vertical force ratio.")
+    body_frame: Literal["world", "anchor"] = Field(
+        "world",
+        description="Frame of the key-point and feet rewards. world: as measured; anchor: the "
+        "reference bodies moved onto the robot's pelvis (its x, y and heading, the reference's "
+        "height) first, so a drift already made does not zero the reward for the posture "
+        "(BeyondMimic). Drift stays penalized by the root velocity terms and the termination.",
+    )
 
     def weights(self) -> dict[str, float]:
         return {k: float(getattr(self, k)) for k in REWARD_TERMS}

@@ -11,8 +11,9 @@ Tracking (positive weights, each in [0, 1]):
                   the planar direction, fading to zero below the speed floor v0 (standing
                   clips then score 1 for standing still)
   root_ang_vel   K(|w - w^|^2, sigma_ang_vel)               w: pelvis frame
-  keypoint_pos   K(mean_k |p_k - p^_k|^2, sigma_keypoint)   12 key bodies, world
-  feet_pos       K(mean_f |p_f - p^_f|^2, sigma_feet)       the two ankle-roll links, world
+  keypoint_pos   K(mean_k |p_k - p^_k|^2, sigma_keypoint)   12 key bodies, world (or with
+                  p^ from ``anchor_aligned``: ``RewardConfig.body_frame``)
+  feet_pos       K(mean_f |p_f - p^_f|^2, sigma_feet)       the two ankle-roll links, as above
   joint_pos      K(mean_j (q_j - q^_j)^2, sigma_joint_pos)
   joint_vel      K(mean_j (dq_j - dq^_j)^2, sigma_joint_vel)
   feet_air_time  g * sum_f (t_air_f - air_time_target) * touchdown_f   (legged_gym), gated
@@ -40,6 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.g1_facts import G1, JOINT_ORDER
+from sim.geometry import rotate, rpy, yaw_mat_inv
 from train.envs.config import REWARD_TERMS, RewardConfig
 
 FEET = (2, 5)  # indices of the ankle-roll links in KEY_BODIES
@@ -71,6 +73,21 @@ class RewardInputs:
     ref_foot_contact: np.ndarray  # (N, 2) bool
     terminated: np.ndarray  # (N,) bool, early termination (not time-out)
     dt: float = 0.02
+
+
+def anchor_aligned(
+    ref_body: np.ndarray,
+    ref_root_pos: np.ndarray,
+    ref_root_quat: np.ndarray,
+    root_pos: np.ndarray,
+    root_quat: np.ndarray,
+) -> np.ndarray:
+    """(N, K, 3) reference body positions carried onto the robot's pelvis: turned by the
+    heading difference about the reference pelvis, then moved to the robot pelvis's x, y (the
+    reference's height kept, so sinking and jumping still count)."""
+    d_yaw = rpy(root_quat)[:, 2] - rpy(ref_root_quat)[:, 2]
+    anchor = np.concatenate([root_pos[:, :2], ref_root_pos[:, 2:3]], axis=1)
+    return rotate(yaw_mat_inv(-d_yaw), ref_body - ref_root_pos[:, None]) + anchor[:, None]
 
 
 def _k(err: np.ndarray, sigma: float) -> np.ndarray:

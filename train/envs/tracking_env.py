@@ -286,6 +286,14 @@ class TrackingEnv:
             fallen |= np.arccos(np.clip((up * up_ref).sum(1), -1.0, 1.0)) > t.max_tilt_rad
         return fallen
 
+    def _reward_bodies(self, qpos: np.ndarray, r: dict) -> np.ndarray:
+        """The reference key bodies the position rewards compare with (``body_frame``)."""
+        if self.cfg.rewards.body_frame == "world":
+            return r["keybody"]
+        return rw.anchor_aligned(
+            r["keybody"], r["root_pos"], r["root_quat"], qpos[:, 0:3], qpos[:, 3:7]
+        )
+
     def _after_step(self, s: dict) -> StepResult:
         ix, n = self.batch.idx, self.n
         q, dq = s["qpos"][:, ix.qpos_adr], s["qvel"][:, ix.dof_adr]
@@ -300,7 +308,7 @@ class TrackingEnv:
         x = rw.RewardInputs(
             root_lin_vel=s["qvel"][:, 0:3], ref_root_lin_vel=r["root_lin_vel"],
             root_ang_vel=s["qvel"][:, 3:6], ref_root_ang_vel=r["root_ang_vel"],
-            keybody_pos=s["keybody_pos"], ref_keybody_pos=r["keybody"],
+            keybody_pos=s["keybody_pos"], ref_keybody_pos=self._reward_bodies(s["qpos"], r),
             q=q, dq=dq, dq_prev=self.dq_prev, ref_q=r["q"], ref_dq=r["dq"], tau=s["tau"],
             action=self.raw_action, action_prev=self.raw_prev, foot_force=s["foot_force"],
             air_time=self.air_time.copy(), touchdown=touchdown, ref_foot_contact=r["contact"],
