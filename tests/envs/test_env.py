@@ -8,7 +8,7 @@ import pytest
 from policies.observation import HISTORY_DIM, History, proprio, quat_to_rpy
 from sim.g1_facts import G1
 from sim.geometry import rpy
-from train.envs.config import DRConfig, TerminationConfig, TrackingEnvConfig
+from train.envs.config import DRConfig, RewardConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.observations import BatchHistory
 from train.envs.tracking_env import NonFiniteError, TrackingEnv
 
@@ -220,8 +220,6 @@ def test_anchor_body_frame_pays_posture_after_a_drift(lib):
     """The same shove (the robot slides off the reference, and tips a little): the
     world-frame key-point reward drops with the drift, the anchor-frame one loses under a
     third of that (what it still loses is the posture)."""
-    from train.envs.config import RewardConfig
-
     paid = {}
     for frame in ("world", "anchor"):
         env = make(lib, num_envs=1, rewards=RewardConfig(body_frame=frame))

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
 from sim.g1_facts import G1, JOINT_ORDER
+from sim.g1_model import build_g1_model, index_model, set_pose
+from sim.geometry import quat_mul
 from train.envs import rewards as rw
 from train.envs.config import REWARD_TERMS, RewardConfig
 
@@ -129,11 +132,6 @@ def test_anchor_frame_forgives_drift_but_not_posture_or_height():
     """On the real model: the reference pose moved 0.4 m and turned 0.7 rad is, in the anchor
     frame, the reference (full key-point reward); in the world frame it is far off. A robot
     0.1 m lower than the reference stays 0.1 m off in both frames."""
-    import mujoco
-
-    from sim.g1_model import build_g1_model, index_model, set_pose
-    from sim.geometry import quat_mul
-
     m = build_g1_model()
     d, ix = mujoco.MjData(m), index_model(m)
     q = G1.home_q.copy()
@@ -166,8 +164,6 @@ def test_anchor_frame_forgives_drift_but_not_posture_or_height():
 
 def rw_quat(yaw: float, tilt: float = 0.0) -> np.ndarray:
     """A w-x-y-z quaternion: yaw about z after a pitch ``tilt`` about y."""
-    from sim.geometry import quat_mul
-
     qz = np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
     qy = np.array([math.cos(tilt / 2), 0.0, math.sin(tilt / 2), 0.0])
     return quat_mul(qz, qy)
