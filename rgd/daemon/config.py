@@ -92,6 +92,26 @@ class ServeConfig(RgdConfig):
     idle_duration_s: float = Field(
         4.0, gt=0.0, le=30.0, description="Length of the idle latent [s]."
     )
+    settle_max_s: float = Field(
+        2.0,
+        ge=0.0,
+        le=10.0,
+        description="After a motion's last token the student keeps balancing (settle phase) "
+        "for up to this long [s] until the robot is still, then IDLE takes over (a stiff ramp "
+        "to home from a robot still moving can tip it over); 0: hand over at once.",
+    )
+    settle_latent: Literal["idle", "last"] = Field(
+        "idle",
+        description="What the student balances on in the settle phase: the idle prompt's "
+        "latent (stand still), or the motion's last token held (it tends to go on with the "
+        "motion: more falls in bench/handover.py).",
+    )
+    settle_gyro_rad_s: float = Field(
+        0.3, gt=0.0, le=10.0, description="Still: body rate below this [rad/s] ..."
+    )
+    settle_still_s: float = Field(
+        0.3, ge=0.0, le=5.0, description="... for this long [s] ends the settle phase."
+    )
     stand_ramp_speed: float = Field(
         0.5,
         gt=0.05,

@@ -10,9 +10,12 @@ worker live in ``rgd.daemon.server``. States (values match ``status_t``)::
     IDLE <-> EXECUTE (a prompt's latents, token chosen by elapsed time)
     any -> DAMP (fault or e-stop; latched until reset, which goes through STAND)
 
-IDLE holds the robot with ``idle_control``: ``stand`` ramps from the measured pose to home and
-holds it at the stand gains (the students here never saw a standing clip, so what they do
-on the idle latent is untested), ``policy`` runs the student on the idle prompt's latent.
+When a motion's tokens are used up, EXECUTE goes on for a settle phase: the student balances
+on the idle prompt's latent (or the motion's last token) until the robot is still or for at
+most ``settle_max_s``, since a stiff ramp from a robot still moving tips it over.
+IDLE then holds the robot with ``idle_control``: ``stand`` ramps from the measured pose to
+home and holds it at the stand gains (no student trained to stand for minutes),
+``policy`` goes on running the student on the idle prompt's latent, its inputs continuous.
 """
 
 from __future__ import annotations
@@ -114,6 +117,7 @@ class Motion:
     first_token_ms: float = -1.0
     full_latent_ms: float = -1.0
     underruns: int = 0
+    still_since: float | None = None  # settle phase: when the robot last became still
     stages_first: dict = field(default_factory=dict)  # stage timings up to the first chunk
     stages: dict = field(default_factory=dict)  # stage timings so far (all, once done)
 
@@ -379,10 +383,13 @@ class Controller:
             reason += f"; {self._start_ramp(self.last_state.q, now)} at the stand gains"
         self.idle.start = now
         self.motion = None
-        self.history.reset()
-        self.last_action = np.zeros(ACTION_DIM, np.float32)
-        if self.last_state is not None:
-            self.yaw_ref = heading(self.last_state.imu_quat)
+        if not (self._idle_policy and self.mode == Mode.EXECUTE):
+            # the student (re)starts from rest; one that keeps running keeps its inputs
+            # continuous, as it never saw a jump in its history or last action in training
+            self.history.reset()
+            self.last_action = np.zeros(ACTION_DIM, np.float32)
+            if self.last_state is not None:
+                self.yaw_ref = heading(self.last_state.imu_quat)
         self._go(Mode.IDLE, reason)
         newest = [m for m in self.pending.values() if len(m.tokens) and m.start is None]
         if newest:
@@ -393,12 +400,37 @@ class Controller:
         t0 = time.perf_counter()
         m = self.motion if self.mode == Mode.EXECUTE else self.idle
         if self.mode == Mode.EXECUTE and m.finished(now - m.start, self.spec.token_hz):
+            settled = self._settled(m, st, now)
+            if settled is None:  # the student keeps balancing
+                self._run_student(st, self.idle if self.cfg.settle_latent == "idle" else m, now, t0)
+                return
             self._end_motion("finished", "", now)
-            self._enter_idle(now, "motion finished")
+            self._enter_idle(now, f"motion finished; {settled}")
             if not self._idle_policy:
                 self._stand(st, now)
                 return
             m = self.idle
+        self._run_student(st, m, now, t0)
+
+    def _settled(self, m: Motion, st: LowState, now: float) -> str | None:
+        """Past the motion's last token: None while the student should keep balancing on it,
+        else why the settle phase ends (still for ``settle_still_s``, or ``settle_max_s``)."""
+        c = self.cfg
+        over = now - m.start - len(m.tokens) / self.spec.token_hz
+        if over >= c.settle_max_s:
+            if c.settle_max_s == 0.0:
+                return "no settle phase"
+            return f"settle phase cut at {c.settle_max_s:.1f} s (still moving)"
+        if float(np.linalg.norm(st.imu_gyro)) >= c.settle_gyro_rad_s:
+            m.still_since = None
+            return None
+        if m.still_since is None:
+            m.still_since = now
+        if now - m.still_since >= c.settle_still_s:
+            return f"still after {over:.1f} s"
+        return None
+
+    def _run_student(self, st: LowState, m: Motion, now: float, t0: float) -> None:
         latent = m.token(now - m.start, self.spec.token_hz)
         obs = proprio(
             st.q, st.dq, self.last_action, st.imu_gyro, st.imu_quat, self.yaw_ref, self.spec.home_q

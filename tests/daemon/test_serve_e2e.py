@@ -153,7 +153,8 @@ def test_second_daemon_refused(lcm_netns, random_artifacts):
         )
         assert r.returncode == 1
         assert "another controller" in r.stderr
-        assert d.client.status().state_name == "IDLE"
+        st = d.client.status()
+        assert st.state_name == "IDLE", (st.fault_reason, st.last_transition)
         assert d.stop() == 0
 
 

@@ -80,7 +80,13 @@ def test_explicit_student_follows_the_reference_rows(rig):
     ctrl.on_tokens(p, np.zeros((0, REFERENCE_DIM), np.float32), True, sim.time, stages=stages)
     assert ctrl.mode == Mode.EXECUTE and ctrl.motion.stages_first == stages
     t0, n0 = ctrl.motion.start, len(student.conds)
-    _run(sim, ctrl, len(wave) / CONTROL_HZ + 0.2)
+    # the motion, then the settle phase (the student on the last row until the robot is still)
+    _run(
+        sim,
+        ctrl,
+        len(wave) / CONTROL_HZ + ctrl.cfg.settle_max_s + 0.2,
+        until=lambda: ctrl.mode == Mode.IDLE,
+    )
     assert ("started", "p1", "") in events.prompts and ("finished", "p1", "") in events.prompts
     assert ctrl.mode == Mode.IDLE, ctrl.fault_reason
     seen = np.array(student.conds[n0 : n0 + len(wave)])
