@@ -27,6 +27,15 @@ class CASConfig(RgdConfig):
     p: float = Field(0.005, gt=0.0, le=1.0, description="p: mass added per failure.")
 
 
+class ClipFailureConfig(RgdConfig):
+    """``clip_weighting=failure`` (``train.envs.clip_sampling``): clips drawn in proportion to
+    length x (floor + the clip's failure rate, an EMA over its finished episodes)."""
+
+    ema: float = Field(0.05, gt=0.0, le=1.0, description="EMA step per finished episode [-].")
+    floor: float = Field(0.1, gt=0.0, le=10.0, description="Weight of a clip never failed [-].")
+    initial_rate: float = Field(0.5, ge=0.0, le=1.0, description="Starting failure rate [-].")
+
+
 class TerminationConfig(RgdConfig):
     """Episode ends when the mean key-body deviation exceeds a threshold that is annealed
     (the termination curriculum) from ``start_m`` towards ``end_m``."""
@@ -193,8 +202,13 @@ class TrackingEnvConfig(RgdConfig):
     min_start_frames_left: int = Field(
         10, ge=1, description="Start at least this many frames before a clip's end."
     )
-    clip_weighting: Literal["duration", "uniform"] = Field(
-        "duration", description="How clips are drawn at reset."
+    clip_weighting: Literal["duration", "uniform", "failure"] = Field(
+        "duration",
+        description="How clips are drawn at reset: in proportion to length, uniformly, or "
+        "failure: length x (floor + the clip's failure rate), more samples where it fails.",
+    )
+    clip_failure: ClipFailureConfig = Field(
+        default_factory=ClipFailureConfig, description="clip_weighting=failure's settings."
     )
     cas: CASConfig = Field(default_factory=CASConfig, description="Causal adaptive sampling.")
     termination: TerminationConfig = Field(

@@ -25,6 +25,7 @@ from train.envs import observations as ob
 from train.envs import rewards as rw
 from train.envs.assist import reference_guides
 from train.envs.cas import CausalAdaptiveSampler
+from train.envs.clip_sampling import ClipSampler
 from train.envs.config import REWARD_TERMS, TrackingEnvConfig
 from train.envs.curriculum import AssistCurriculum, TerminationCurriculum
 from train.envs.motion_lib import MotionLibrary
@@ -79,6 +80,7 @@ class TrackingEnv:
         self.ticks = round(sim_cfg.lowlevel_hz / CONTROL_HZ)
         self.rng = np.random.default_rng(seed + 7)
         self.cas = CausalAdaptiveSampler(motions.length, cfg.cas, cfg.min_start_frames_left)
+        self.clips = ClipSampler(motions.length, cfg.clip_weighting, cfg.clip_failure)
         self.curriculum = TerminationCurriculum(cfg.termination)
         self.assist = AssistCurriculum(cfg.assist)
         self.hist = ob.BatchHistory(n)
@@ -145,11 +147,7 @@ class TrackingEnv:
     def _draw_start(self, i: int) -> tuple[int, int]:
         if self.fixed_starts is not None:
             return self.fixed_starts[i % len(self.fixed_starts)]
-        if self.cfg.clip_weighting == "duration":
-            w = self.lib.length / self.lib.length.sum()
-            clip = int(self.rng.choice(self.lib.num_clips, p=w))
-        else:
-            clip = int(self.rng.integers(self.lib.num_clips))
+        clip = self.clips.sample(self.rng)
         return clip, self.cas.sample(clip, self.rng)
 
     def _randomize(self, i: int) -> None:
@@ -333,6 +331,8 @@ class TrackingEnv:
         ]
         if done.any():
             ids = np.flatnonzero(done)
+            for i in ids:
+                self.clips.update(int(self.clip[i]), bool(terminated[i]))
             for i in ids[terminated[ids]]:
                 self.cas.update(int(self.clip[i]), int(self.frame[i]))
             self.reset(ids)
@@ -362,6 +362,7 @@ class TrackingEnv:
             "hist": (self.hist.buf.copy(), self.hist.filled.copy()),
             "rng": self.rng.bit_generator.state,
             "cas": self.cas.state_dict(),
+            "clips": self.clips.state_dict(),
             "curriculum": self.curriculum.state_dict(),
             "assist": self.assist.state_dict(),
             "batch": self.batch.state_dict(),
@@ -376,6 +377,8 @@ class TrackingEnv:
         self.hist.buf[:], self.hist.filled[:] = s["hist"]
         self.rng.bit_generator.state = s["rng"]
         self.cas.load_state_dict(s["cas"])
+        if "clips" in s:  # checkpoints from before failure-weighted clips
+            self.clips.load_state_dict(s["clips"])
         self.curriculum.load_state_dict(s["curriculum"])
         if "assist" in s:  # checkpoints from before the guide
             self.assist.load_state_dict(s["assist"])

@@ -230,6 +230,7 @@ class TeacherTrainer:
         out["curriculum/threshold_m"] = thr
         out["curriculum/assist"] = assist
         out.update({f"cas/{k}": v for k, v in env.cas.stats().items()})
+        out.update({f"clips/{k}": v for k, v in env.clips.stats().items()})
         out["perf/env_steps_per_s"] = steps_sum  # rollout: physics, PD, rewards, obs, policy
         out["perf/iter_steps_per_s"] = n_steps * self.dist.world / t_iter  # with the update
         out["perf/env_steps"] = self.iteration * n_steps * self.dist.world

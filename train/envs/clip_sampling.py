@@ -1,0 +1,48 @@
+"""Which clip an episode starts in. ``duration`` and ``uniform`` are fixed; ``failure`` draws
+clips in proportion to ``duration x (floor + failure rate)``, the rate an exponential moving
+average over the clip's finished episodes, so the clips the policy still fails get more of the
+samples. CAS then picks the start inside the clip: it moves samples within a clip, this
+between clips (the locomotion clips the policy keeps failing are ~a quarter of the data)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from train.envs.config import ClipFailureConfig
+
+
+class ClipSampler:
+    """Per-clip failure rates (EMA over finished episodes) and the clip draws they imply."""
+
+    def __init__(self, lengths: np.ndarray, weighting: str, cfg: ClipFailureConfig):
+        self.weighting, self.cfg = weighting, cfg
+        self.lengths = np.asarray(lengths, dtype=np.float64)
+        self.fail_rate = np.full(len(self.lengths), cfg.initial_rate)
+
+    def probs(self) -> np.ndarray:
+        if self.weighting == "uniform":
+            w = np.ones_like(self.lengths)
+        elif self.weighting == "duration":
+            w = self.lengths.copy()
+        else:
+            w = self.lengths * (self.cfg.floor + self.fail_rate)
+        return w / w.sum()
+
+    def update(self, clip: int, failed: bool) -> None:
+        """An episode of ``clip`` finished (``failed``: terminated early)."""
+        a = self.cfg.ema
+        self.fail_rate[clip] += a * (float(failed) - self.fail_rate[clip])
+
+    def sample(self, rng: np.random.Generator) -> int:
+        return int(rng.choice(len(self.lengths), p=self.probs()))
+
+    def stats(self) -> dict[str, float]:
+        """Logged: the most-drawn clip's share against its duration share, and the mean rate."""
+        p, d = self.probs(), self.lengths / self.lengths.sum()
+        return {"max_boost": float(np.max(p / d)), "mean_fail_rate": float(self.fail_rate.mean())}
+
+    def state_dict(self) -> dict:
+        return {"fail_rate": self.fail_rate.copy()}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.fail_rate[:] = s["fail_rate"]
