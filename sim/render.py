@@ -84,3 +84,18 @@ class VideoWriter:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def frame_strip(video: str | Path, out: str | Path, n: int = 8, height: int = 240) -> Path:
+    """``n`` frames of ``video``, evenly spaced from its first to its last, side by side in
+    one PNG ``height`` pixels high: a run at a glance, where a video cannot be embedded."""
+    import imageio.v3 as iio
+
+    frames = list(iio.imiter(video))
+    if not frames:
+        raise ValueError(f"{video}: no frames")
+    picks = [frames[round(i * (len(frames) - 1) / max(1, n - 1))] for i in range(n)]
+    step = max(1, round(picks[0].shape[0] / height))
+    strip = np.concatenate([f[::step, ::step] for f in picks], axis=1)
+    write_png(out, strip)
+    return Path(out)

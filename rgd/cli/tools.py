@@ -35,6 +35,9 @@ GantryOpt = Annotated[
 def demo_cmd(
     prompt: Annotated[str, typer.Argument(help="What the robot should do.")],
     out: Annotated[str, typer.Option(help="MP4 to write.")] = "run.mp4",
+    strip: Annotated[
+        str | None, typer.Option(help="Also write 8 frames side by side to this PNG.")
+    ] = None,
     artifacts: ArtOpt = "artifacts/default",
     duration: Annotated[float | None, typer.Option(help="Motion length [s].")] = None,
     log_dir: Annotated[str | None, typer.Option(help="Keep the session log here.")] = None,
@@ -48,6 +51,7 @@ def demo_cmd(
     cfg = DemoConfig(
         prompt=prompt,
         out=out,
+        strip=strip,
         artifacts=artifacts,
         duration_s=duration,
         log_dir=log_dir,

@@ -22,6 +22,9 @@ class DemoConfig(RgdConfig):
 
     prompt: str = Field(description="What the robot should do.")
     out: str = Field("run.mp4", description="MP4 to write.")
+    strip: str | None = Field(
+        None, description="Also write 8 frames of the video side by side to this PNG."
+    )
     artifacts: str = Field(DEFAULT_ARTIFACTS, description="Artifact directory.")
     duration_s: float | None = Field(None, gt=0.0, le=30.0, description="Motion length [s].")
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (UDP multicast).")
@@ -59,6 +62,10 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
     session = read_log(log).before(stop_us)
     summary = summarize(session)
     video = render_video(session, cfg.out)
+    if cfg.strip:
+        from sim.render import frame_strip
+
+        frame_strip(video, cfg.strip)
     kinds = [EVENT_NAMES.get(e.kind, "?") for e in events]
     by_kind = {EVENT_NAMES.get(e.kind, "?"): e for e in events}
     started = by_kind.get("started")
@@ -80,6 +87,7 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
         ),
         "daemon_exit_code": rc,
         "video": str(video),
+        "strip": cfg.strip,
         "log": str(log),
         "wall_s": round(time.monotonic() - t0, 1),
     }
