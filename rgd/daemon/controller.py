@@ -290,7 +290,11 @@ class Controller:
         if m is not newest:
             return
         if self.motion is not None:
-            self._end_motion("preempted", f"preempted by prompt {m.id}", now)
+            old = self.motion
+            if old.finished(now - old.start, self.spec.token_hz):  # in its settle phase
+                self._end_motion("finished", f"settle phase cut by prompt {m.id}", now)
+            else:
+                self._end_motion("preempted", f"preempted by prompt {m.id}", now)
         for other in [p for p in self.pending.values() if p is not m and p.start is None]:
             self.events.prompt("preempted", other, f"superseded by prompt {m.id}", now)
             self.pending.pop(other.id)
@@ -413,8 +417,8 @@ class Controller:
         self._run_student(st, m, now, t0)
 
     def _settled(self, m: Motion, st: LowState, now: float) -> str | None:
-        """Past the motion's last token: None while the student should keep balancing on it,
-        else why the settle phase ends (still for ``settle_still_s``, or ``settle_max_s``)."""
+        """Past the motion's last token: None while the student should keep balancing, else
+        why the settle phase ends (still for ``settle_still_s``, or ``settle_max_s``)."""
         c = self.cfg
         over = now - m.start - len(m.tokens) / self.spec.token_hz
         if over >= c.settle_max_s:

@@ -110,3 +110,29 @@ def test_no_settle_phase_hands_over_at_the_last_token():
     after, why, student, _ = _motion_then_idle(lambda t: 0.5, settle_max_s=0.0)
     assert after == pytest.approx(0.0, abs=1.5 * TICK)
     assert "no settle phase" in why
+
+
+def test_a_prompt_in_the_settle_phase_ends_the_motion_as_finished():
+    """The motion was played to its end: a new prompt cuts only its settle phase."""
+    sim = G1Sim(G1SimConfig(gantry=True, latency_ms=(20.0, 20.0)))
+    spec = ControlSpec(kp=G1.stand_kp, kd=G1.stand_kd, home_q=G1.home_q, action_scale=0.25)
+    events = Events()
+    ctrl = Controller(Recorder(), spec, ServeConfig(**CFG), BodyRate(sim, lambda t: 0.5), events)
+    ctrl.on_tokens(None, np.full((8, LATENT_DIM), IDLE_ROW, np.float32), True, sim.time)
+    while ctrl.mode != Mode.IDLE:
+        ctrl.tick(sim.time)
+        sim.run(TICK)
+    tokens = np.ones((2, LATENT_DIM), np.float32)
+    ctrl.on_tokens(Prompt("a", "wave", MOTION_S, 0, sim.time), tokens, True, sim.time)
+    for _ in range(round((MOTION_S + 0.3) * CONTROL_HZ)):  # into the settle phase (moving)
+        ctrl.tick(sim.time)
+        sim.run(TICK)
+    assert ctrl.mode == Mode.EXECUTE and ctrl.motion.id == "a"
+    ctrl.on_tokens(Prompt("b", "bow", MOTION_S, 0, sim.time), tokens, True, sim.time)
+    assert ctrl.motion.id == "b" and events.prompts[-2:] == ["finished", "started"]
+    # mid-motion, a newer prompt still preempts
+    for _ in range(3):
+        ctrl.tick(sim.time)
+        sim.run(TICK)
+    ctrl.on_tokens(Prompt("c", "clap", MOTION_S, 0, sim.time), tokens, True, sim.time)
+    assert ctrl.motion.id == "c" and events.prompts[-2:] == ["preempted", "started"]
