@@ -68,7 +68,11 @@ SPEC = ControlSpec(kp=G1.stand_kp, kd=G1.stand_kd, home_q=G1.home_q, action_scal
 
 def _after_a_motion(idle_control: str) -> tuple[G1Sim, Controller, SitsOnIdle, Events, float]:
     sim = G1Sim(G1SimConfig(latency_ms=(20.0, 20.0)))
-    cfg = ServeConfig(stand_min_s=0.5, stand_settle_s=0.2, idle_control=idle_control)
+    # the IDLE holder alone: no settle phase, which would run this student on the idle latent
+    # (and sit it down) before either holder takes over (the settle phase: test_settle.py)
+    cfg = ServeConfig(
+        stand_min_s=0.5, stand_settle_s=0.2, idle_control=idle_control, settle_max_s=0.0
+    )
     student, events = SitsOnIdle(), Events()
     ctrl = Controller(student, SPEC, cfg, sim, events)
     ctrl.on_tokens(None, IDLE_LATENT, True, sim.time)
