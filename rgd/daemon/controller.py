@@ -138,8 +138,11 @@ class Motion:
             self.underruns += 1
         return self.tokens[token_slot(elapsed, token_hz, n, self.loop)]
 
+    def length_s(self, token_hz: float) -> float:
+        return len(self.tokens) / token_hz
+
     def finished(self, elapsed: float, token_hz: float) -> bool:
-        return self.done and not self.loop and elapsed >= len(self.tokens) / token_hz
+        return self.done and not self.loop and elapsed >= self.length_s(token_hz)
 
 
 class Events(Protocol):
@@ -420,7 +423,7 @@ class Controller:
         """Past the motion's last token: None while the student should keep balancing, else
         why the settle phase ends (still for ``settle_still_s``, or ``settle_max_s``)."""
         c = self.cfg
-        over = now - m.start - len(m.tokens) / self.spec.token_hz
+        over = now - m.start - m.length_s(self.spec.token_hz)
         if over >= c.settle_max_s:
             if c.settle_max_s == 0.0:
                 return "no settle phase"

@@ -1,8 +1,8 @@
 """The settle phase: after a motion's last token the student keeps balancing until the
 robot is still (body rate under ``settle_gyro_rad_s`` for ``settle_still_s``) or for at most
 ``settle_max_s``, on the idle latent (default) or the motion's last token; only then does
-IDLE's stiff ramp to home take over. Timing on the sim's
-clock (the G1 on the gantry), the body rate set by the test."""
+IDLE's stiff ramp to home take over. Timing on the sim's clock (the G1 on the gantry), the
+body rate set by the test."""
 
 from __future__ import annotations
 
@@ -62,18 +62,23 @@ class BodyRate:
         self.sim.send(cmd)
 
 
-def _motion_then_idle(rate, **cfg) -> tuple[float, str, Recorder, Events]:
-    """Seconds from the motion's last token to IDLE, and the hand-over's reason."""
+def _idle(rate, **cfg) -> tuple[G1Sim, Controller, Recorder, Events]:
+    """A controller in IDLE on the gantry, its IMU reading the body rate ``rate(t)``."""
     sim = G1Sim(G1SimConfig(gantry=True, latency_ms=(20.0, 20.0)))
     spec = ControlSpec(kp=G1.stand_kp, kd=G1.stand_kd, home_q=G1.home_q, action_scale=0.25)
     student, events = Recorder(), Events()
-    ctrl = Controller(
-        student, spec, ServeConfig(**{**CFG, **cfg}), BodyRate(sim, lambda t: 0.0), events
-    )
+    cfg = ServeConfig(**{**CFG, **cfg})
+    ctrl = Controller(student, spec, cfg, BodyRate(sim, rate), events)
     ctrl.on_tokens(None, np.full((8, LATENT_DIM), IDLE_ROW, np.float32), True, sim.time)
     while ctrl.mode != Mode.IDLE:
         ctrl.tick(sim.time)
         sim.run(TICK)
+    return sim, ctrl, student, events
+
+
+def _motion_then_idle(rate, **cfg) -> tuple[float, str, Recorder, Events]:
+    """Seconds from the motion's last token to IDLE, and the hand-over's reason."""
+    sim, ctrl, student, events = _idle(lambda t: 0.0, **cfg)
     t_end = sim.time + MOTION_S  # the motion starts at the next tick
     ctrl.robot = BodyRate(sim, lambda t: rate(t - t_end))
     tokens = np.stack([np.full(LATENT_DIM, 1.0), np.full(LATENT_DIM, 2.0)]).astype(np.float32)
@@ -114,14 +119,7 @@ def test_no_settle_phase_hands_over_at_the_last_token():
 
 def test_a_prompt_in_the_settle_phase_ends_the_motion_as_finished():
     """The motion was played to its end: a new prompt cuts only its settle phase."""
-    sim = G1Sim(G1SimConfig(gantry=True, latency_ms=(20.0, 20.0)))
-    spec = ControlSpec(kp=G1.stand_kp, kd=G1.stand_kd, home_q=G1.home_q, action_scale=0.25)
-    events = Events()
-    ctrl = Controller(Recorder(), spec, ServeConfig(**CFG), BodyRate(sim, lambda t: 0.5), events)
-    ctrl.on_tokens(None, np.full((8, LATENT_DIM), IDLE_ROW, np.float32), True, sim.time)
-    while ctrl.mode != Mode.IDLE:
-        ctrl.tick(sim.time)
-        sim.run(TICK)
+    sim, ctrl, _, events = _idle(lambda t: 0.5)
     tokens = np.ones((2, LATENT_DIM), np.float32)
     ctrl.on_tokens(Prompt("a", "wave", MOTION_S, 0, sim.time), tokens, True, sim.time)
     for _ in range(round((MOTION_S + 0.3) * CONTROL_HZ)):  # into the settle phase (moving)

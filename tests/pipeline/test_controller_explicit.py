@@ -80,7 +80,7 @@ def test_explicit_student_follows_the_reference_rows(rig):
     ctrl.on_tokens(p, np.zeros((0, REFERENCE_DIM), np.float32), True, sim.time, stages=stages)
     assert ctrl.mode == Mode.EXECUTE and ctrl.motion.stages_first == stages
     t0, n0 = ctrl.motion.start, len(student.conds)
-    # the motion, then the settle phase (the student on the last row until the robot is still)
+    # the motion, then the settle phase (the student on the idle rows until the robot is still)
     _run(
         sim,
         ctrl,
