@@ -163,6 +163,14 @@ def test_a_fallen_robot_ends_its_episode_even_under_a_loose_deviation_threshold(
     assert by_tilt < by_height  # it tips over before its pelvis is 0.4 m down
 
 
+def test_a_foot_left_behind_ends_the_episode_before_the_robot_tips_over(lib):
+    # the shove drags the feet sideways off the standing reference's
+    by_foot = _steps_until_terminated(lib, max_drop_m=None, max_tilt_rad=None, max_foot_m=0.1)
+    by_tilt = _steps_until_terminated(lib, max_drop_m=None)
+    assert by_foot is not None and by_tilt is not None
+    assert by_foot < by_tilt
+
+
 def test_nan_action_names_the_environment(lib):
     env = make(lib, num_envs=3)
     a = np.zeros((3, 23))
@@ -236,3 +244,17 @@ def test_anchor_body_frame_pays_posture_after_a_drift(lib):
         paid[frame] = terms[-1]
     assert drift > 0.1
     assert 1.0 - paid["anchor"] < (1.0 - paid["world"]) / 3.0
+
+
+def test_a_recorded_clip_ends_on_its_last_frame_not_on_the_next_reset(lib):
+    from train.teacher.evaluate import record_clips
+
+    cfg = TrackingEnvConfig(num_envs=2, nthread=1, dr=DRConfig(enabled=False))
+    rec = record_clips(lambda e: e.teacher_targets(np.zeros((e.n, 23))), lib, cfg, [1, 2])
+    for c in (1, 2):
+        last = lib.start[c] + lib.length[c] - 1
+        assert len(rec[c]["q_ref"]) == lib.length[c]
+        assert rec[c]["q_ref"][-1] == pytest.approx(lib.joint_pos[last])
+        assert rec[c]["root_ref"][-1] == pytest.approx(lib.root_pos[last])
+        # the robot is where the last step took it, not back at the clip's first frame
+        assert np.abs(rec[c]["q"][-1] - rec[c]["q"][-2]).max() < 0.1

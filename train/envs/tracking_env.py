@@ -88,6 +88,8 @@ class TrackingEnv:
         self.action_scale = teacher_action_scale(cfg.action_scale)
         self.clip = np.zeros(n, dtype=np.int64)
         self.frame = np.zeros(n, dtype=np.int64)
+        # False: a finished episode is left where it ended (evaluation records its last frame)
+        self.auto_reset = True
         self.steps = np.zeros(n, dtype=np.int64)
         self.yaw_ref = np.zeros(n)
         self.q_des = np.tile(G1.home_q, (n, 1))
@@ -284,6 +286,14 @@ class TrackingEnv:
             fallen |= np.arccos(np.clip((up * up_ref).sum(1), -1.0, 1.0)) > t.max_tilt_rad
         return fallen
 
+    def _foot_off(self, keybody: np.ndarray, r: dict) -> np.ndarray:
+        """Either foot ``max_foot_m`` or more from the reference's (off when None)."""
+        lim = self.cfg.termination.max_foot_m
+        if lim is None:
+            return np.zeros(len(keybody), dtype=bool)
+        f = list(rw.FEET)
+        return np.linalg.norm(keybody[:, f] - r["keybody"][:, f], axis=-1).max(1) > lim
+
     def _reward_bodies(self, qpos: np.ndarray, r: dict) -> np.ndarray:
         """The reference key bodies the position rewards compare with (``body_frame``)."""
         if self.cfg.rewards.body_frame == "world":
@@ -297,7 +307,7 @@ class TrackingEnv:
         q, dq = s["qpos"][:, ix.qpos_adr], s["qvel"][:, ix.dof_adr]
         r = self.ref(0)
         dev = np.linalg.norm(s["keybody_pos"] - r["keybody"], axis=-1).mean(1)
-        fallen = self._fallen(s["qpos"], r)
+        fallen = self._fallen(s["qpos"], r) | self._foot_off(s["keybody_pos"], r)
         terminated = (dev > self.threshold) | fallen | s["unstable"]
         end = self.frame >= self.lib.length[self.clip] - 1
         cap = self.steps * self.dt >= self.cfg.max_episode_s
@@ -329,7 +339,7 @@ class TrackingEnv:
         episodes = [
             self._episode(int(i), bool(terminated[i]), float(dev[i])) for i in np.flatnonzero(done)
         ]
-        if done.any():
+        if done.any() and self.auto_reset:
             ids = np.flatnonzero(done)
             for i in ids:
                 self.clips.update(int(self.clip[i]), bool(terminated[i]))

@@ -73,6 +73,7 @@ def record_clips(
         try:
             env.set_fixed_starts([(c, 0) for c in wave])
             env.reset()
+            env.auto_reset = False  # the clip's last frame is recorded, not the next reset
             out.update(_record_wave(act, env, wave))
         finally:
             env.close()
