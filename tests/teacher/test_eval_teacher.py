@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import subprocess
 
+import numpy as np
 import pytest
 
 from tests.conftest import rgd_exe
@@ -67,3 +68,23 @@ def test_a_checkpoint_without_a_run_config_needs_data(coarse_run, tmp_path):
         capture_output=True, text=True, timeout=120,
     )  # fmt: skip
     assert r.returncode != 0 and "pass --data" in r.stderr
+
+
+def test_trace_lists_the_robot_against_the_clip_frame_by_frame(coarse_run, dataset, tmp_path):
+    from train.teacher.trace import main
+
+    out = tmp_path / "trace.json"
+    main(["--teacher", str(coarse_run), "--data", str(dataset), "--clip", "squat_test",
+          "--json", str(out), "--plot", str(tmp_path / "trace.png")])  # fmt: skip
+    blob = json.loads(out.read_text())
+    clip = MotionLibrary.from_dir(dataset, "test")
+    ref = clip.root_pos[: clip.length[0]]
+    frames = blob["frames"]
+    assert len(frames["t_s"]) == clip.length[0]
+    assert frames["pelvis_z_ref"] == pytest.approx(ref[:, 2].tolist())
+    assert frames["pelvis_z"][0] == pytest.approx(ref[0, 2], abs=1e-3)  # starts on the clip
+    feet = clip.keybody_pos[: clip.length[0], [2, 5], 2]
+    assert blob["lfoot_lift_ref_m"] == pytest.approx(float(np.ptp(feet[:, 0])))
+    assert (tmp_path / "trace.png").stat().st_size > 0
+    with pytest.raises(SystemExit, match="no clip 'nope'"):
+        main(["--teacher", str(coarse_run), "--data", str(dataset), "--clip", "nope"])

@@ -62,3 +62,38 @@ def test_update_raises_the_probability_of_advantaged_actions():
         after = float(net.action_mean(flat).mean())
     assert after > before
     assert stats["ppo/kl"] > 0 and 0 <= stats["ppo/clip_frac"] <= 1
+
+
+def test_max_std_bounds_the_learnt_std_against_the_entropy_bonus():
+    net = TeacherActorCritic(
+        TeacherConfig(
+            proprio_history=1,
+            actor_hidden=(8,),
+            gate_hidden=(4,),
+            critic_hidden=(8,),
+            num_experts=2,
+            init_std=0.5,
+        )  # fmt: skip
+    )
+    ppo = PPO(net, PPOConfig(epochs=3, minibatches=1, lr=1e-1, entropy_coef=10.0, max_std=0.2),
+              Dist())  # fmt: skip
+    ppo.bound_std()
+    assert float(net.log_std.detach().exp().max()) == pytest.approx(0.2)
+    t, n = 4, 8
+    obs = torch.randn(t, n, net.cfg.obs_dim)
+    with torch.no_grad():
+        d = net.distribution(obs.reshape(t * n, -1))
+        act = d.sample()
+        mean, std = d.mean.reshape(t, n, -1), d.stddev.reshape(t, n, -1)
+        logp = d.log_prob(act).sum(-1).reshape(t, n)
+        val = net.value(obs.reshape(t * n, -1)).reshape(t, n)
+    z = torch.zeros(t, n)
+    roll = Rollout(obs=obs, critic_obs=obs, actions=act.reshape(t, n, -1), log_prob=logp,
+                   mean=mean, std=std, values=val, rewards=z, dones=z, advantages=z,
+                   returns=val)  # fmt: skip
+    stats = ppo.update(roll)  # a large entropy bonus pushes every std up
+    assert float(net.log_std.detach().exp().max()) == pytest.approx(0.2)
+    assert stats["policy/std"] == pytest.approx(0.2)
+    free = PPO(net, PPOConfig(epochs=3, minibatches=1, lr=1e-1, entropy_coef=10.0), Dist())
+    free.update(roll)
+    assert float(net.log_std.detach().exp().min()) > 0.2

@@ -69,6 +69,13 @@ class TerminationConfig(RgdConfig):
         description="Also end if the pelvis's up axis is this far from the reference's [rad] "
         "(fallen over, any direction; relative, so a backflip's own rotation is not); None: off.",
     )
+    max_foot_m: float | None = Field(
+        None,
+        gt=0.0,
+        description="Also end if either foot (ankle-roll link) is this far from its reference "
+        "[m]: a policy that keeps its feet planted while the reference steps is cut off at the "
+        "step, not seconds later when it tips over; None: off.",
+    )
 
     @model_validator(mode="after")
     def _check(self):

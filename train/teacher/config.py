@@ -34,6 +34,12 @@ class PPOConfig(RgdConfig):
     clip: float = Field(0.2, gt=0.0, description="Policy ratio clip.")
     value_clip: bool = Field(True, description="Clip value updates to +-clip around the old.")
     entropy_coef: float = Field(0.005, ge=0.0, description="Entropy bonus.")
+    max_std: float | None = Field(
+        None,
+        gt=0.0,
+        description="Upper bound on the actor's action std (in action units), applied after "
+        "every update; None leaves the learnt std free (the entropy bonus tends to grow it).",
+    )
     value_coef: float = Field(1.0, ge=0.0, description="Value loss coefficient.")
     max_grad_norm: float = Field(1.0, gt=0.0, description="Gradient norm clip.")
     separate_grad_clip: bool = Field(

@@ -12,6 +12,7 @@ Across torchrun ranks gradients and KL are averaged, so every rank takes the sam
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -175,12 +176,19 @@ class PPO:
         else:
             gn = torch.nn.utils.clip_grad_norm_(self.params, c.max_grad_norm)
         self.opt.step()
+        self.bound_std()
         return {
             "loss/surrogate": float(surr.detach()), "loss/value": float(v_loss.detach()),
             "loss/entropy": float(entropy.detach().mean()), "ppo/kl": kl,
             "ppo/clip_frac": float(((ratio - 1).abs() > c.clip).float().mean()),
             "ppo/grad_norm": float(gn),
         }  # fmt: skip
+
+    def bound_std(self) -> None:
+        """Clamp the learnt log-std to ``max_std``: the same on every rank, so weights agree."""
+        if self.cfg.max_std is not None:
+            with torch.no_grad():
+                self.policy.log_std.clamp_(max=math.log(self.cfg.max_std))
 
     def state_dict(self) -> dict:
         return {"opt": self.opt.state_dict(), "lr": self.lr, "gen": self.gen.get_state()}

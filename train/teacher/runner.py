@@ -97,6 +97,7 @@ class TeacherTrainer:
                 self._init_from(cfg.init_from)
             else:
                 self._warm_normalizer()
+        self.ppo.bound_std()  # a warm start's learnt std may be above ppo.max_std
         e = self.env
         self.buf = RolloutBuffer(cfg.ppo.steps_per_env, e.n, e.obs_dim, e.critic_dim, 23)
         self.writer = None
