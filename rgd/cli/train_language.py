@@ -13,7 +13,7 @@ from typing import Annotated, Any
 import typer
 
 from rgd.cli.app import fail
-from rgd.cli.train_group import ExcludeOpt, exclude_fields, train_app
+from rgd.cli.train_group import ExcludeOpt, SetError, SetOpt, apply_sets, exclude_fields, train_app
 from train.language.config import (
     AllLanguageConfig,
     AutoencoderTrainConfig,
@@ -72,8 +72,12 @@ class Bar:
         self.bars.stop()
 
 
-def build_config(cls, kind: str, preset: str | None, out: str | None, resume: bool, over: dict):
-    """Preset (or, resuming without --preset, the run's saved config) plus the options."""
+def build_config(
+    cls, kind: str, preset: str | None, out: str | None, resume: bool, over: dict,
+    sets: list[str] | None = None,
+):  # fmt: skip
+    """Preset (or, resuming without --preset, the run's saved config) plus the options, then
+    the ``--set`` overrides."""
     from pydantic import ValidationError
 
     import train.language.config  # noqa: F401  (registers the presets)
@@ -86,11 +90,11 @@ def build_config(cls, kind: str, preset: str | None, out: str | None, resume: bo
             base = cls.load(saved)
         else:
             base = get_preset(kind, preset or "default")
-        fields = {**base.model_dump(), **over}
+        fields = apply_sets({**base.model_dump(), **over}, sets)
         if out is not None:
             fields["out"] = out
         return cls.model_validate(fields)
-    except (KeyError, ValidationError, ValueError) as e:
+    except (KeyError, ValidationError, SetError, ValueError) as e:
         fail(f"invalid {kind} options: {e}")
 
 
@@ -139,13 +143,13 @@ def autoencoder_cmd(
     data: DataOpt = None, preset: PresetOpt = None, out: OutOpt = None, resume: ResumeOpt = False,
     seed: SeedOpt = None, steps: StepsOpt = None, batch_size: BatchOpt = None, lr: LrOpt = None,
     threads: ThreadsOpt = None, device: DeviceOpt = None, quiet: QuietOpt = False,
-    exclude_families: ExcludeOpt = None,
+    exclude_families: ExcludeOpt = None, set_: SetOpt = None,
 ) -> None:  # fmt: skip
     """Train the causal motion autoencoder (20 fps features -> 5 Hz 64-d latents)."""
     from train.language.autoencoder import run_train_autoencoder
 
     over = _common(data, seed, steps, batch_size, lr, threads, device, exclude_families)
-    cfg = build_config(AutoencoderTrainConfig, "train.autoencoder", preset, out, resume, over)
+    cfg = build_config(AutoencoderTrainConfig, "train.autoencoder", preset, out, resume, over, set_)
     report(run_with_bar(run_train_autoencoder, cfg, resume, quiet))
 
 
@@ -157,7 +161,7 @@ def generator_cmd(
     data: DataOpt = None, preset: PresetOpt = None, out: OutOpt = None, resume: ResumeOpt = False,
     seed: SeedOpt = None, steps: StepsOpt = None, batch_size: BatchOpt = None, lr: LrOpt = None,
     threads: ThreadsOpt = None, device: DeviceOpt = None, quiet: QuietOpt = False,
-    exclude_families: ExcludeOpt = None,
+    exclude_families: ExcludeOpt = None, set_: SetOpt = None,
 ) -> None:  # fmt: skip
     """Train the masked-autoregressive text->latent generator on a trained AE's latents."""
     from train.language.generator import run_train_generator
@@ -165,7 +169,7 @@ def generator_cmd(
     over = _common(data, seed, steps, batch_size, lr, threads, device, exclude_families) | {
         "autoencoder": autoencoder
     }
-    cfg = build_config(GeneratorTrainConfig, "train.generator", preset, out, resume, over)
+    cfg = build_config(GeneratorTrainConfig, "train.generator", preset, out, resume, over, set_)
     report(run_with_bar(run_train_generator, cfg, resume, quiet))
 
 
@@ -174,13 +178,13 @@ def evaluator_cmd(
     data: DataOpt = None, preset: PresetOpt = None, out: OutOpt = None, resume: ResumeOpt = False,
     seed: SeedOpt = None, steps: StepsOpt = None, batch_size: BatchOpt = None, lr: LrOpt = None,
     threads: ThreadsOpt = None, device: DeviceOpt = None, quiet: QuietOpt = False,
-    exclude_families: ExcludeOpt = None,
+    exclude_families: ExcludeOpt = None, set_: SetOpt = None,
 ) -> None:  # fmt: skip
     """Train the contrastive text-motion evaluator used by `rgd eval generation`."""
     from train.language.evaluator import run_train_evaluator
 
     over = _common(data, seed, steps, batch_size, lr, threads, device, exclude_families)
-    cfg = build_config(EvaluatorTrainConfig, "train.evaluator", preset, out, resume, over)
+    cfg = build_config(EvaluatorTrainConfig, "train.evaluator", preset, out, resume, over, set_)
     report(run_with_bar(run_train_evaluator, cfg, resume, quiet))
 
 

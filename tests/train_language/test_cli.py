@@ -57,6 +57,18 @@ def test_resume_with_another_preset_names_the_difference(tiny_data, tmp_path):
     assert r.returncode == 0 and "done at step 3" in r.stdout, r.stderr
 
 
+def test_set_overrides_a_field_and_refuses_an_unknown_one(tiny_data, tmp_path):
+    out = tmp_path / "ae"
+    r = _rgd("train", "autoencoder", "--data", str(tiny_data), "--out", str(out), "--preset",
+             "quick", "--steps", "1", "--quiet", "--set", "net.width=24", "--set", "lr=0.002")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["net"]["width"] == 24 and saved["lr"] == 0.002
+    r = _rgd("train", "autoencoder", "--data", str(tiny_data), "--out", str(tmp_path / "x"),
+             "--preset", "quick", "--quiet", "--set", "net.widht=24")  # fmt: skip
+    assert r.returncode == 2 and "widht" in r.stderr and not (tmp_path / "x").exists()
+
+
 @pytest.mark.slow
 def test_acceptance_all_language_then_eval(tmp_path):
     """The issue's acceptance: the quick chain, then the evaluation with 2 replications."""

@@ -79,6 +79,8 @@ def test_evaluation_reports_both_rows(evaluation, runs):
     assert gz["leaked_into_training"] == [] and gz["prompts"] > 10
     assert {it["family"] for it in gz["items"]} <= fams
     assert 0.0 <= gz["accuracy"] <= 1.0
+    assert 0.0 <= gz["nearest_caption_accuracy"] <= 1.0  # the text encoder's own reference
+    assert all(it["nearest_caption_family"] in fams for it in gz["items"])
     table = markdown(saved)
     assert "| Ground Truth |" in table and "| rgd generator |" in table
     assert (root / "gen" / "eval" / "generation_eval.md").read_text() == table

@@ -76,6 +76,11 @@ def score_generalization(ctx: Ctx, fixed: Embedded) -> dict | None:
     for cat in dict.fromkeys(p.category for p in prompts):
         sel = [it["accuracy"] for it in items if it["category"] == cat]
         by_cat[cat] = {"prompts": len(sel), "accuracy": float(np.mean(sel))}
+    nn = encoder_retrieval(prompts, ctx.data.splits.get("train", []), ctx.bank)
+    for it, hit in zip(items, nn["hits"], strict=True):
+        it["nearest_caption_family"] = hit
+    for cat in by_cat:
+        by_cat[cat]["nearest_caption"] = nn["by_category"][cat]
     gt_pred = nearest_centroid(fixed.gt, cents)
     gt_acc = float(np.mean([names[p] == f for p, f in zip(gt_pred, fixed.families, strict=True)]))
     return {
@@ -86,5 +91,34 @@ def score_generalization(ctx: Ctx, fixed: Embedded) -> dict | None:
         "ground_truth_family_accuracy": gt_acc,
         "leaked_into_training": check_unseen(prompts, train_caps),
         "method": "nearest family centroid (evaluator motion embeddings of the reference split)",
+        "nearest_caption_accuracy": nn["accuracy"],
+        "nearest_caption_method": "the family of the training caption nearest to the prompt "
+        "in the frozen text encoder's pooled embedding (cosine): what the sentence encoder "
+        "alone separates, with no generator",
         "items": items,
     }
+
+
+def encoder_retrieval(prompts, train_clips, bank) -> dict:
+    """The family of each prompt's nearest training caption in the pooled text embedding:
+    the reference the generator's accuracy is read against (the generator sees only that
+    embedding, so a prompt the encoder puts among another family's captions is lost before
+    generation)."""
+    from train.language.text import encode_texts
+
+    fam_of: dict[str, str] = {}
+    for c in train_clips:
+        for t in c.captions:
+            if c.family:
+                fam_of.setdefault(t, c.family)
+    caps = list(fam_of)
+    if not caps:
+        return {"accuracy": float("nan"), "by_category": {}, "hits": [None] * len(prompts)}
+    ref = encode_texts(caps, with_tokens=False).pooled
+    q = bank.pooled[bank.ids([p.text for p in prompts])]
+    best = torch.nn.functional.normalize(q, dim=1) @ torch.nn.functional.normalize(ref, dim=1).T
+    hits = [fam_of[caps[j]] for j in best.argmax(1).tolist()]
+    ok = [h == p.family for h, p in zip(hits, prompts, strict=True)]
+    by_cat = {c: float(np.mean([k for k, p in zip(ok, prompts, strict=True) if p.category == c]))
+              for c in dict.fromkeys(p.category for p in prompts)}  # fmt: skip
+    return {"accuracy": float(np.mean(ok)), "by_category": by_cat, "hits": hits}

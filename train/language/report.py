@@ -53,9 +53,12 @@ def markdown(result: dict) -> str:
     if gz:
         lines += ["", f"#### Generalization set: family accuracy {gz['accuracy']:.3f} over "
                   f"{gz['prompts']} unseen prompts (ground truth clips: "
-                  f"{gz['ground_truth_family_accuracy']:.3f})", "",
-                  "| category | prompts | accuracy |", "|---|---|---|"]  # fmt: skip
-        lines += [f"| {c} | {v['prompts']} | {v['accuracy']:.3f} |"
+                  f"{gz['ground_truth_family_accuracy']:.3f}; the text encoder's nearest "
+                  f"training caption: {gz.get('nearest_caption_accuracy', float('nan')):.3f})",
+                  "", "| category | prompts | accuracy | nearest caption |",
+                  "|---|---|---|---|"]  # fmt: skip
+        lines += [f"| {c} | {v['prompts']} | {v['accuracy']:.3f} | "
+                  f"{v.get('nearest_caption', float('nan')):.3f} |"
                   for c, v in gz["by_category"].items()]  # fmt: skip
     return "\n".join(lines) + "\n"
 

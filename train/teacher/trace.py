@@ -2,7 +2,7 @@
 the reference, so a failure can be read (it fell behind, it never lifted a foot, it tipped).
 
 python -m train.teacher.trace --teacher runs/NAME --data DIR --clip walk_forward_00000
-    [--split test] [--every 10] [--plot trace.png] [--json trace.json]
+    [--split test] [--zero-residual] [--every 10] [--plot trace.png] [--json trace.json]
 
 The run is ``rgd eval teacher``'s: from the clip's first frame on rgd sim's physics, no
 randomization, the ``rgd sim`` latency, no early end.
@@ -85,8 +85,12 @@ def plot(rows: dict[str, np.ndarray], title: str, out: str | Path) -> Path:
     return out
 
 
-def trace(teacher: str, data: str, clip: str, split: str = "test") -> dict[str, np.ndarray]:
-    """Track ``clip`` of ``data``'s ``split`` with ``teacher``; its per-frame columns."""
+def trace(
+    teacher: str, data: str, clip: str, split: str = "test", zero: bool = False
+) -> dict[str, np.ndarray]:
+    """Track ``clip`` of ``data``'s ``split`` with ``teacher`` (``zero``: in the teacher's
+    environment, a zero residual, so the targets are the reference's own joints: what the PD
+    alone makes of the clip); its per-frame columns."""
     from train.envs.motion_lib import MotionLibrary
     from train.eval_tracking.teacher import env_for
     from train.teacher.checkpoint import load_teacher
@@ -94,11 +98,14 @@ def trace(teacher: str, data: str, clip: str, split: str = "test") -> dict[str, 
 
     policy, env = load_teacher(teacher)
     cfg = env_for(env, "sim")
+    if zero and not cfg.residual:
+        raise SystemExit(f"{teacher}: not a residual teacher; --zero-residual needs one")
+    act = (lambda e: e.teacher_targets(np.zeros((e.n, 23)))) if zero else teacher_act(policy)
     lib = MotionLibrary.from_dir(data, split)
     if clip not in lib.names:
         raise SystemExit(f"{data} ({split}): no clip {clip!r}; clips: {', '.join(lib.names)}")
     c = lib.names.index(clip)
-    return trace_rows(record_clips(teacher_act(policy), lib, cfg, [c])[c], float(lib.fps))
+    return trace_rows(record_clips(act, lib, cfg, [c])[c], float(lib.fps))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -107,11 +114,16 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--data", required=True, help="Data folder (rgd data build's OUT).")
     ap.add_argument("--clip", required=True, help="Clip name, e.g. walk_forward_00000.")
     ap.add_argument("--split", default="test", help="Split list the clip is in.")
+    ap.add_argument(
+        "--zero-residual",
+        action="store_true",
+        help="Zero residual instead of the policy: the reference's joints as targets.",
+    )
     ap.add_argument("--every", type=int, default=10, help="Print every N-th frame.")
     ap.add_argument("--plot", help="Write the pelvis and feet against the reference (PNG).")
     ap.add_argument("--json", help="Write the per-frame columns and the foot lifts (JSON).")
     a = ap.parse_args(argv)
-    rows = trace(a.teacher, a.data, a.clip, a.split)
+    rows = trace(a.teacher, a.data, a.clip, a.split, a.zero_residual)
     print(table(rows, max(1, a.every)))
     lift = foot_lift(rows)
     print(" ".join(f"{k} {v:.3f}" for k, v in lift.items()))
