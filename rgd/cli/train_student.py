@@ -10,7 +10,15 @@ import typer
 
 from rgd.cli.app import fail
 from rgd.cli.progress import IterationBar, num
-from rgd.cli.train_group import ExcludeOpt, exclude_fields, resume_mismatch, train_app
+from rgd.cli.train_group import (
+    ExcludeOpt,
+    SetError,
+    SetOpt,
+    apply_sets,
+    exclude_fields,
+    resume_mismatch,
+    train_app,
+)
 from train.student.config import StudentTrainConfig
 
 _H = StudentTrainConfig.help
@@ -24,7 +32,9 @@ def _headline(row: dict) -> str:
     )
 
 
-def _config(preset: str, out: Path | None, resume: bool, fields: dict) -> StudentTrainConfig:
+def _config(
+    preset: str, out: Path | None, resume: bool, fields: dict, sets: list[str] | None = None
+) -> StudentTrainConfig:
     from pydantic import ValidationError
 
     from rgd.config import preset as get_preset
@@ -33,6 +43,8 @@ def _config(preset: str, out: Path | None, resume: bool, fields: dict) -> Studen
     try:
         if resume and saved is not None and saved.is_file():
             # the run's own config; only the paths and the iteration count may change
+            if sets:
+                fail(f"cannot resume {out} with --set: a resumed run keeps its config")
             cfg = StudentTrainConfig.load(saved)
             why = resume_mismatch(cfg.model_dump(), fields)
             if why:
@@ -47,8 +59,8 @@ def _config(preset: str, out: Path | None, resume: bool, fields: dict) -> Studen
             merged["net"] = {**merged["net"], "kind": net}
         if out is not None:
             merged["out"] = str(out)
-        return StudentTrainConfig.model_validate(merged)
-    except (KeyError, ValidationError) as e:
+        return StudentTrainConfig.model_validate(apply_sets(merged, sets))
+    except (KeyError, ValidationError, SetError) as e:
         fail(f"invalid student options: {e}")
 
 
@@ -73,6 +85,7 @@ def student_cmd(
     seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
     exclude_families: ExcludeOpt = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
+    set_: SetOpt = None,
 ) -> None:
     """Train the deployable student by DAgger from the teacher and export RUN/artifact."""
     import train.student.config  # noqa: F401  (registers the presets)
@@ -92,7 +105,7 @@ def student_cmd(
         **{k: v for k, v in fields.items() if v is not None},
         **exclude_fields(exclude_families),
     }
-    cfg = _config(preset, out, resume, fields)
+    cfg = _config(preset, out, resume, fields, set_)
     try:
         if quiet:
             res = run_train_student(cfg, resume=resume)

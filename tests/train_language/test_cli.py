@@ -59,8 +59,9 @@ def test_resume_with_another_preset_names_the_difference(tiny_data, tmp_path):
 
 def test_set_overrides_a_field_and_refuses_an_unknown_one(tiny_data, tmp_path):
     out = tmp_path / "ae"
+    sets = ("--set", "net.width=24", "--set", "lr=0.002")
     r = _rgd("train", "autoencoder", "--data", str(tiny_data), "--out", str(out), "--preset",
-             "quick", "--steps", "1", "--quiet", "--set", "net.width=24", "--set", "lr=0.002")  # fmt: skip
+             "quick", "--steps", "1", "--quiet", *sets)  # fmt: skip
     assert r.returncode == 0, r.stderr
     saved = json.loads((out / "config.json").read_text())
     assert saved["net"]["width"] == 24 and saved["lr"] == 0.002

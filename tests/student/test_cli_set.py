@@ -1,0 +1,34 @@
+"""``rgd train student --set``: any config field, recorded in the resolved config; an unknown
+one, or one on a resumed run, is a one-line error before anything runs."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import typer
+
+import train.student.config  # noqa: F401  (registers the presets)
+from rgd.cli.train_student import _config
+
+
+def test_set_reaches_nested_fields(tmp_path):
+    cfg = _config("quick", tmp_path / "s", False, {"teacher": "t", "data": "d"},
+                  ["dagger.beta_end=0.2", "num_envs=4"])  # fmt: skip
+    assert cfg.dagger.beta_end == 0.2 and cfg.num_envs == 4
+
+
+@pytest.mark.parametrize("item", ["dagger.beta_edn=0.2", "dager.beta_end=0.2", "novalue"])
+def test_a_bad_set_is_refused(tmp_path, item, capsys):
+    with pytest.raises(typer.Exit):
+        _config("quick", tmp_path / "s", False, {"teacher": "t", "data": "d"}, [item])
+    assert "invalid student options" in capsys.readouterr().err
+
+
+def test_set_on_a_resumed_run_is_refused(tmp_path, capsys):
+    cfg = _config("quick", tmp_path / "s", False, {"teacher": "t", "data": "d"})
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
+    with pytest.raises(typer.Exit):
+        _config("quick", tmp_path / "s", True, {}, ["num_envs=4"])
+    assert "keeps its config" in capsys.readouterr().err
