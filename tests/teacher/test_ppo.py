@@ -27,20 +27,22 @@ def test_gae_hand_computed():
     assert ret[:, 0].tolist() == pytest.approx([a0 + 0.5, d1 + 1.0, d2 + 1.5])
 
 
-def test_update_raises_the_probability_of_advantaged_actions():
-    torch.manual_seed(0)
-    net = TeacherActorCritic(
+def _net(**kw) -> TeacherActorCritic:
+    return TeacherActorCritic(
         TeacherConfig(
             proprio_history=1,
             actor_hidden=(16,),
             gate_hidden=(8,),
             critic_hidden=(16,),
             num_experts=2,
+            **kw,
         )  # fmt: skip
     )
-    cfg = PPOConfig(epochs=5, minibatches=2, lr=1e-3, entropy_coef=0.0)
-    ppo = PPO(net, cfg, Dist())
-    t, n = 8, 16
+
+
+def _rollout(net: TeacherActorCritic, t: int, n: int, advantage=None) -> Rollout:
+    """A (t, n) rollout sampled from ``net``; ``advantage(actions)`` gives the advantages
+    (and rewards; returns are value + advantage), zero when None."""
     obs = torch.randn(t, n, net.cfg.obs_dim)
     with torch.no_grad():  # the actor takes [B, obs]
         d = net.distribution(obs.reshape(t * n, -1))
@@ -48,13 +50,23 @@ def test_update_raises_the_probability_of_advantaged_actions():
         logp = d.log_prob(act.reshape(t * n, -1)).sum(-1).reshape(t, n)
         val = net.value(obs.reshape(t * n, -1)).reshape(t, n)
         mean, std = d.mean.reshape(t, n, -1), d.stddev.reshape(t, n, -1)
-    target = torch.ones(23)
-    adv = -((act - target) ** 2).sum(-1)  # closer to +1 is better
-    adv = adv - adv.mean()
-    roll = Rollout(obs=obs, critic_obs=obs, actions=act, log_prob=logp, mean=mean,
-                   std=std, values=val, rewards=adv, dones=torch.zeros(t, n),
-                   advantages=adv, returns=val + adv)  # fmt: skip
-    flat = obs.reshape(t * n, -1)
+    adv = torch.zeros(t, n) if advantage is None else advantage(act)
+    return Rollout(obs=obs, critic_obs=obs, actions=act, log_prob=logp, mean=mean, std=std,
+                   values=val, rewards=adv, dones=torch.zeros(t, n), advantages=adv,
+                   returns=val + adv)  # fmt: skip
+
+
+def test_update_raises_the_probability_of_advantaged_actions():
+    torch.manual_seed(0)
+    net = _net()
+    ppo = PPO(net, PPOConfig(epochs=5, minibatches=2, lr=1e-3, entropy_coef=0.0), Dist())
+
+    def closer_to_one(act):
+        adv = -((act - torch.ones(23)) ** 2).sum(-1)
+        return adv - adv.mean()
+
+    roll = _rollout(net, 8, 16, closer_to_one)
+    flat = roll.obs.reshape(8 * 16, -1)
     with torch.no_grad():
         before = float(net.action_mean(flat).mean())
     stats = ppo.update(roll)
@@ -65,35 +77,15 @@ def test_update_raises_the_probability_of_advantaged_actions():
 
 
 def test_max_std_bounds_the_learnt_std_against_the_entropy_bonus():
-    net = TeacherActorCritic(
-        TeacherConfig(
-            proprio_history=1,
-            actor_hidden=(8,),
-            gate_hidden=(4,),
-            critic_hidden=(8,),
-            num_experts=2,
-            init_std=0.5,
-        )  # fmt: skip
-    )
-    ppo = PPO(net, PPOConfig(epochs=3, minibatches=1, lr=1e-1, entropy_coef=10.0, max_std=0.2),
-              Dist())  # fmt: skip
+    net = _net(init_std=0.5)
+    cfg = dict(epochs=3, minibatches=1, lr=1e-1, entropy_coef=10.0)
+    ppo = PPO(net, PPOConfig(**cfg, max_std=0.2), Dist())
     ppo.bound_std()
-    assert float(net.log_std.detach().exp().max()) == pytest.approx(0.2)
-    t, n = 4, 8
-    obs = torch.randn(t, n, net.cfg.obs_dim)
-    with torch.no_grad():
-        d = net.distribution(obs.reshape(t * n, -1))
-        act = d.sample()
-        mean, std = d.mean.reshape(t, n, -1), d.stddev.reshape(t, n, -1)
-        logp = d.log_prob(act).sum(-1).reshape(t, n)
-        val = net.value(obs.reshape(t * n, -1)).reshape(t, n)
-    z = torch.zeros(t, n)
-    roll = Rollout(obs=obs, critic_obs=obs, actions=act.reshape(t, n, -1), log_prob=logp,
-                   mean=mean, std=std, values=val, rewards=z, dones=z, advantages=z,
-                   returns=val)  # fmt: skip
+    std = lambda: net.log_std.detach().exp()  # noqa: E731
+    assert float(std().max()) == pytest.approx(0.2)
+    roll = _rollout(net, 4, 8)
     stats = ppo.update(roll)  # a large entropy bonus pushes every std up
-    assert float(net.log_std.detach().exp().max()) == pytest.approx(0.2)
+    assert float(std().max()) == pytest.approx(0.2)
     assert stats["policy/std"] == pytest.approx(0.2)
-    free = PPO(net, PPOConfig(epochs=3, minibatches=1, lr=1e-1, entropy_coef=10.0), Dist())
-    free.update(roll)
-    assert float(net.log_std.detach().exp().min()) > 0.2
+    PPO(net, PPOConfig(**cfg), Dist()).update(roll)
+    assert float(std().min()) > 0.2
