@@ -272,7 +272,11 @@ def _gen_default() -> GeneratorTrainConfig:
     # 128-wide head (still 16 blocks) with one noise draw per token. The full default (256,
     # 192-wide head, 4 draws) costs ~10x more per step, mostly the AdaLN modulations of every
     # head row, which would leave too few steps in a session.
-    net = _net("net.generator", "default", width=192, head_width=128, head_batch_mul=1)
+    # Cross-attention to MiniLM's token states (not only the pooled embedding in AdaLN): at
+    # 2 500 steps R@3 0.986 against 0.691 without, FID 0.111 against 0.157, generalization
+    # 0.64 against 0.38, at 13 % fewer samples/s (docs/language_results.md).
+    net = _net("net.generator", "default", width=192, head_width=128, head_batch_mul=1,
+               cross_attention=True)  # fmt: skip
     return GeneratorTrainConfig(
         net=net,
         steps=5000,
