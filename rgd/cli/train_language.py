@@ -13,7 +13,7 @@ from typing import Annotated, Any
 import typer
 
 from rgd.cli.app import fail
-from rgd.cli.train_group import ExcludeOpt, SetError, SetOpt, apply_sets, exclude_fields, train_app
+from rgd.cli.train_group import ExcludeOpt, SetOpt, apply_sets, exclude_fields, train_app
 from train.language.config import (
     AllLanguageConfig,
     AutoencoderTrainConfig,
@@ -94,7 +94,7 @@ def build_config(
         if out is not None:
             fields["out"] = out
         return cls.model_validate(fields)
-    except (KeyError, ValidationError, SetError, ValueError) as e:
+    except (KeyError, ValidationError, ValueError) as e:  # SetError is a ValueError
         fail(f"invalid {kind} options: {e}")
 
 

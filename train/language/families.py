@@ -79,8 +79,8 @@ def score_generalization(ctx: Ctx, fixed: Embedded) -> dict | None:
     nn = encoder_retrieval(prompts, ctx.data.splits.get("train", []), ctx.bank)
     for it, hit in zip(items, nn["hits"], strict=True):
         it["nearest_caption_family"] = hit
-    for cat in by_cat:
-        by_cat[cat]["nearest_caption"] = nn["by_category"][cat]
+    for cat in by_cat:  # NaN where no training caption has a family
+        by_cat[cat]["nearest_caption"] = nn["by_category"].get(cat, float("nan"))
     gt_pred = nearest_centroid(fixed.gt, cents)
     gt_acc = float(np.mean([names[p] == f for p, f in zip(gt_pred, fixed.families, strict=True)]))
     return {
