@@ -91,10 +91,12 @@ def frame_strip(video: str | Path, out: str | Path, n: int = 8, height: int = 24
     one PNG ``height`` pixels high: a run at a glance, where a video cannot be embedded."""
     import imageio.v3 as iio
 
-    frames = list(iio.imiter(video))
-    if not frames:
+    total = sum(1 for _ in iio.imiter(video))  # two passes: only the picked frames kept
+    if not total:
         raise ValueError(f"{video}: no frames")
-    picks = [frames[round(i * (len(frames) - 1) / max(1, n - 1))] for i in range(n)]
+    want = [round(i * (total - 1) / max(1, n - 1)) for i in range(n)]
+    kept = {i: f for i, f in enumerate(iio.imiter(video)) if i in want}
+    picks = [kept[i] for i in want]
     step = max(1, round(picks[0].shape[0] / height))
     strip = np.concatenate([f[::step, ::step] for f in picks], axis=1)
     write_png(out, strip)

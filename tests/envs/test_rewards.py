@@ -45,7 +45,8 @@ def state() -> rw.RewardInputs:
         ref_dq=np.zeros((1, 23)), tau=tau[None], action=act[None],
         action_prev=np.zeros((1, 23)), foot_force=ff[None],
         air_time=np.array([[0.45, 0.1]]), touchdown=np.array([[True, False]]),
-        ref_foot_contact=np.array([[True, True]]), terminated=np.array([True]), dt=0.02,
+        ref_foot_contact=np.array([[True, True]]), foot_contact=np.array([[True, False]]),
+        terminated=np.array([True]), dt=0.02,
     )  # fmt: skip
 
 
@@ -76,6 +77,8 @@ HAND = {
     "action_rate": 2.0**2 + 1.0**2,
     # reference moves at 0.707 m/s > 0.1: gate open; left touches down after 0.45 s
     "feet_air_time": 0.45 - 0.25,
+    # gate open (as above); left in contact like the reference, right not: 1/2
+    "feet_contact": 0.5,
     "feet_contact_force": 601.5 - 500.0,  # 2nd: |F| = 304 N < 500
     "stumble": 1.0,
     "waist_error": 0.1**2,
@@ -105,6 +108,14 @@ def test_air_time_gate_closed_for_a_standing_reference():
     assert rw.feet_air_time(x, C)[0] == 0.0
     x.ref_foot_contact[0, 1] = False  # the reference lifts a foot: paid again
     assert rw.feet_air_time(x, C)[0] == pytest.approx(0.2)
+
+
+def test_contact_match_gated_like_air_time():
+    x = state()
+    x.ref_root_lin_vel[:] = 0.0
+    assert rw.feet_contact(x, C)[0] == 0.0  # standing reference: not paid
+    x.ref_foot_contact[0, 1] = False  # the reference lifts the right foot, and so does the robot
+    assert rw.feet_contact(x, C)[0] == 1.0
 
 
 def test_total_is_dt_times_weighted_sum():

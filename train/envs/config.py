@@ -143,6 +143,9 @@ class RewardConfig(RgdConfig):
     dof_error: float = Field(-0.1, description="Weight: joint offset from home squared.")
     action_rate: float = Field(-0.5, description="Weight: action change squared.")
     feet_air_time: float = Field(10.0, description="Weight: feet air time at touchdown.")
+    feet_contact: float = Field(
+        0.0, description="Weight: feet in (or off) contact when the reference's are (0: off)."
+    )
     feet_contact_force: float = Field(-0.003, description="Weight: excess foot force.")
     stumble: float = Field(-2.0, description="Weight: feet hitting vertical surfaces.")
     waist_error: float = Field(-0.5, description="Weight: waist deviation from reference.")
@@ -179,7 +182,7 @@ class RewardConfig(RgdConfig):
 REWARD_TERMS: tuple[str, ...] = (
     "root_vel", "root_vel_dir", "root_ang_vel", "keypoint_pos", "feet_pos", "joint_pos",
     "joint_vel", "joint_limits", "torque_limits", "termination", "dof_acc", "dof_error",
-    "action_rate", "feet_air_time", "feet_contact_force", "stumble", "waist_error",
+    "action_rate", "feet_air_time", "feet_contact", "feet_contact_force", "stumble", "waist_error",
     "ankle_action",
 )  # fmt: skip
 

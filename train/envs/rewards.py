@@ -19,6 +19,9 @@ Tracking (positive weights, each in [0, 1]):
   feet_air_time  g * sum_f (t_air_f - air_time_target) * touchdown_f   (legged_gym), gated
                   by g = 1 when the reference moves (|v^_xy| > air_gate_speed) or has a foot
                   in the air, so standing clips are not paid for stepping
+  feet_contact   g * mean_f [c_f == c^_f]   each foot's contact (force above the sim's
+                  threshold) against the reference's, gated like feet_air_time: the signal
+                  to lift a foot when the reference does (off by default, weight 0)
 Penalties and regularization (negative weights, each >= 0):
   joint_limits   sum_j max(0, q_j - hi_j) + max(0, lo_j - q_j)   soft range: soft_limit x
                   the joint range about its middle [rad]
@@ -71,6 +74,7 @@ class RewardInputs:
     air_time: np.ndarray  # (N, 2) seconds in the air before this step's touchdown
     touchdown: np.ndarray  # (N, 2) bool: first contact this step
     ref_foot_contact: np.ndarray  # (N, 2) bool
+    foot_contact: np.ndarray  # (N, 2) bool, measured
     terminated: np.ndarray  # (N,) bool, early termination (not time-out)
     dt: float = 0.02
 
@@ -164,11 +168,19 @@ def action_rate(x: RewardInputs, c: RewardConfig) -> np.ndarray:
     return ((x.action - x.action_prev) ** 2).sum(1)
 
 
-def feet_air_time(x: RewardInputs, c: RewardConfig) -> np.ndarray:
+def _stepping(x: RewardInputs, c: RewardConfig) -> np.ndarray:
+    """The gait gate: the reference moves or has a foot in the air."""
     moving = np.linalg.norm(x.ref_root_lin_vel[:, :2], axis=1) > c.air_gate_speed
-    gate = moving | ~x.ref_foot_contact.all(1)
+    return moving | ~x.ref_foot_contact.all(1)
+
+
+def feet_air_time(x: RewardInputs, c: RewardConfig) -> np.ndarray:
     paid = ((x.air_time - c.air_time_target) * x.touchdown).sum(1)
-    return paid * gate
+    return paid * _stepping(x, c)
+
+
+def feet_contact(x: RewardInputs, c: RewardConfig) -> np.ndarray:
+    return (x.foot_contact == x.ref_foot_contact).mean(1) * _stepping(x, c)
 
 
 def feet_contact_force(x: RewardInputs, c: RewardConfig) -> np.ndarray:

@@ -320,7 +320,7 @@ class TrackingEnv:
             q=q, dq=dq, dq_prev=self.dq_prev, ref_q=r["q"], ref_dq=r["dq"], tau=s["tau"],
             action=self.raw_action, action_prev=self.raw_prev, foot_force=s["foot_force"],
             air_time=self.air_time.copy(), touchdown=touchdown, ref_foot_contact=r["contact"],
-            terminated=terminated, dt=self.dt,
+            foot_contact=contact, terminated=terminated, dt=self.dt,
         )  # fmt: skip
         reward, terms = rw.compute(x, self.cfg.rewards)
         self.air_time[contact] = 0.0
