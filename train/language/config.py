@@ -111,6 +111,16 @@ class GeneratorTrainConfig(TrainCommon):
     text_max_tokens: int = Field(
         32, ge=4, le=128, description="Sentence-encoder tokens kept (cross-attention only)."
     )
+    caption_typo_prob: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="Share of training rows whose caption is swapped for a misspelled copy "
+        "(1-2 letter edits; 0: off). Validation stays clean.",
+    )
+    caption_typo_variants: int = Field(
+        4, ge=1, le=32, description="Misspelled copies per training caption (fixed per seed)."
+    )
 
 
 class EvaluatorNetConfig(RgdConfig):
@@ -275,10 +285,14 @@ def _gen_default() -> GeneratorTrainConfig:
     # Cross-attention to MiniLM's token states (not only the pooled embedding in AdaLN): at
     # 2 500 steps R@3 0.986 against 0.691 without, FID 0.111 against 0.157, generalization
     # 0.64 against 0.38, at 13 % fewer samples/s (docs/language_results.md).
+    # Guidance 2 (not 3): FID 0.090 against 0.098 at the same R@3. Misspelled captions in 30 %
+    # of the rows: generalization 0.71 against 0.63 (typos 0.74 against 0.45), FID 0.114
+    # against 0.098 at guidance 3 (both at 2 500 steps, docs/language_results.md).
     net = _net("net.generator", "default", width=192, head_width=128, head_batch_mul=1,
-               cross_attention=True)  # fmt: skip
+               cross_attention=True, cfg_scale=2.0)  # fmt: skip
     return GeneratorTrainConfig(
         net=net,
+        caption_typo_prob=0.3,
         steps=5000,
         batch_size=32,
         lr=3e-4,

@@ -25,6 +25,7 @@ from train.language.loop import Hook, Progress
 from train.language.models import MODEL_FILE, encode_clips, load_autoencoder, save_model
 from train.language.runner import global_rows, setup, train, with_data
 from train.language.text import cached_text_bank, distinct_captions
+from train.language.typos import typo_variants
 
 CACHE_DIR = "cache"
 VAL_ROWS = 256
@@ -111,6 +112,12 @@ class GeneratorTask:
         self.encode_seconds = time.perf_counter() - t0
         self.train_clips, self.val_clips = data.split("train"), data.split(vsplit)
         texts = distinct_captions(self.train_clips, self.val_clips)
+        self.typos = (
+            typo_variants(distinct_captions(self.train_clips), cfg.caption_typo_variants, cfg.seed)
+            if cfg.caption_typo_prob > 0
+            else {}
+        )
+        texts = list(dict.fromkeys(texts + [v for vs in self.typos.values() for v in vs]))
         self.text = cached_text_bank(
             run / CACHE_DIR / "text.pt", texts, cfg.net.cross_attention, info
         )
@@ -134,9 +141,18 @@ class GeneratorTask:
         ts = self.train_set
 
         def pick(i: int, rng: np.random.Generator):
-            return self._row(ts.latents[i], self.train_clips[ts.clip_of[i]].captions, rng)
+            lat, cap = self._row(ts.latents[i], self.train_clips[ts.clip_of[i]].captions, rng)
+            return lat, self._maybe_misspell(cap, rng)
 
         return self._collate(global_rows(self.plan, step, self.info, pick))
+
+    def _maybe_misspell(self, cap: str, rng: np.random.Generator) -> str:
+        """``cap`` or, with ``caption_typo_prob``, one of its misspelled copies (draws nothing
+        when the option is off, so runs without it keep their batches)."""
+        p = self.cfg.caption_typo_prob
+        if p <= 0 or rng.random() >= p or not self.typos.get(cap):
+            return cap
+        return self.typos[cap][int(rng.integers(len(self.typos[cap])))]
 
     def _collate(self, rows: list[tuple[Tensor, str]]) -> dict:
         dev = self.info.device
