@@ -93,6 +93,8 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     ax2.plot(s, [r["r_precision_top3"] for r in rows], marker="s", color="C1", label="R@3")
     ax2.axhline(0.95 * rows[0]["gt_r_precision_top3"], color="C1", ls=":", label="goal: 0.95 x GT")
     ax2.set_ylabel("R-precision top 3", color="C1")
+    ax.set_ylim(0, 1.1 * max(r["fid"] for r in rows))  # the two goal lines apart
+    ax2.set_ylim(0.95 * rows[0]["gt_r_precision_top3"] - 0.02, 1.0)
     fig.legend(loc="upper center", ncol=4, fontsize=7)
     ax.set_title(Path(title).name, fontsize=8, loc="left")
     fig.tight_layout(rect=(0, 0, 1, 0.9))

@@ -130,3 +130,23 @@ def test_export_refuses_another_frame_rate(runs, tmp_path):
     torch.save({**st, "fps": 30.0}, tmp_path / "g30" / "model.pt")
     with pytest.raises(ExportError, match="30.0 fps"):
         run_export_language(tmp_path / "g30", tmp_path / "art")
+
+
+def test_evaluation_samples_in_the_order_asked(runs):
+    """``order`` reaches the sampler: the same noise in MAR's iterative order gives other
+    motions than the daemon's temporal order; temporal twice gives the same."""
+    import train.language.config  # noqa: F401
+    from rgd.config import preset
+    from train.language.eval_context import generate, load_context
+
+    root, _ = runs
+    out = {}
+    for order in ("temporal", "iterative", None):
+        cfg = preset("eval.generation", "quick", generator=str(root / "gen"),
+                     evaluator=str(root / "ev"), order=order)  # fmt: skip
+        ctx = load_context(cfg)
+        texts = [ctx.items[0].captions[0]] * 2
+        out[order] = np.concatenate(generate(ctx, texts, [6, 6], (1, 2)))
+    assert np.array_equal(out["temporal"], out[None])  # the quick preset's order is temporal
+    assert out["iterative"].shape == out["temporal"].shape
+    assert not np.allclose(out["iterative"], out["temporal"])

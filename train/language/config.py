@@ -177,6 +177,11 @@ class EvalGenerationConfig(RgdConfig):
     max_items: int | None = Field(None, ge=1, description="Evaluate at most this many clips.")
     cfg_scale: float | None = Field(None, ge=0.0, description="Guidance (unset: config's).")
     sampling_steps: int | None = Field(None, ge=1, description="Head steps (unset: config's).")
+    order: Literal["temporal", "iterative"] | None = Field(
+        None,
+        description="Unmasking order: temporal (the daemon's streaming) or iterative (MAR's "
+        "random order in a few passes; unset: config's).",
+    )
     generalization: bool = Field(True, description="Also score the generalization set.")
     generalization_samples: int = Field(3, ge=1, description="Motions per open-ended prompt.")
     render: int = Field(0, ge=0, description="Gallery: prompts rendered as MP4 (0: none).")

@@ -99,7 +99,8 @@ def generate(ctx: Ctx, texts: list[str], lengths: list[int], seed: tuple[int, ..
             _, kw["ctx"], kw["ctx_mask"] = ctx.bank.features(ids, ctx.device)
         z = generate_batch(
             ctx.gen, ctx.bank.pooled[ids].to(ctx.device), n, noise.to(ctx.device),
-            cfg_scale=cfg.cfg_scale, steps=cfg.sampling_steps, order_gen=g, **kw,
+            cfg_scale=cfg.cfg_scale, steps=cfg.sampling_steps, order=cfg.order, order_gen=g,
+            **kw,
         )  # fmt: skip
         out += [x.numpy() for x in decode_latents(ctx.ae, z, n)]
     ctx.gen_seconds += time.perf_counter() - t0
