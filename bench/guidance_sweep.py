@@ -19,7 +19,8 @@ from rgd.config import preset
 from train.language.generation_eval import run_eval_generation
 from train.language.report import RESULT_JSON
 
-SAME = ("generator", "evaluator", "mm_texts", "seed", "split", "data")
+# settings that do not change what an evaluation measures; every other one must match
+FREE = ("out", "threads", "render", "replications", "cfg_scale")
 
 
 def evaluate(a: argparse.Namespace, scale: float) -> dict:
@@ -43,7 +44,7 @@ def _trained_scale(generator: str) -> float:
 def _same(old: dict, want: dict, default_scale: float) -> bool:
     scale = default_scale if old.get("cfg_scale") is None else old["cfg_scale"]
     return (
-        all(old.get(k) == want[k] for k in SAME)
+        all(old.get(k) == v for k, v in want.items() if k not in FREE)
         and old["replications"] >= want["replications"]
         and scale == want["cfg_scale"]
     )
