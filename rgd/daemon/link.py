@@ -29,6 +29,28 @@ def new_source_id() -> int:
     return int.from_bytes(os.urandom(8), "big") & 0x7FFF_FFFF_FFFF_FFFF or 1
 
 
+def commanding_controller(url: str, listen_s: float) -> int | None:
+    """The source id of a controller already sending lowcmd on ``url`` (None if none in
+    ``listen_s``). Needs only LCM: ``rgd serve`` asks before it imports torch or starts a sim,
+    so a refused start costs the running robot nothing."""
+    lc = lcm.LCM(url)
+    seen: list[int] = []
+
+    def on_cmd(_channel: str, data: bytes) -> None:
+        msg = try_decode(T.lowcmd_t, data)
+        if msg is not None:
+            seen.append(msg.source_id)
+
+    sub = lc.subscribe(protocol.LOWCMD, on_cmd)
+    try:
+        end = time.monotonic() + listen_s
+        while not seen and (left := end - time.monotonic()) > 0:
+            lc.handle_timeout(max(1, int(left * 1e3)))
+    finally:
+        lc.unsubscribe(sub)
+    return seen[0] if seen else None
+
+
 class LcmLink:
     """LCM transport for ``rgd serve``."""
 

@@ -29,7 +29,7 @@ from rgd.daemon.console import log
 from rgd.daemon.controller import Controller, ControlSpec, Mode, Motion
 from rgd.daemon.eventlog import EventLogWriter
 from rgd.daemon.generator_worker import GeneratorWorker, GenRequest
-from rgd.daemon.link import LcmLink, new_source_id
+from rgd.daemon.link import LcmLink, commanding_controller, new_source_id
 from rgd.daemon.prompts import PromptGate, PromptRejected
 from rgd.daemon.ticklog import TickLog
 from rgd.loop_gc import LoopGc
@@ -88,6 +88,17 @@ def precheck(cfg: ServeConfig) -> None:
     why = pipeline_mismatch(cfg.pipeline, m)
     if why:
         raise StartupError(f"cannot run --pipeline {cfg.pipeline} on {cfg.artifacts}: {why}", 2)
+
+
+def refuse_beside_another_controller(cfg: ServeConfig) -> None:
+    """Listen before the Daemon exists (no torch import, no sim, no thread): two controllers
+    on one robot would fight over its motors."""
+    other = commanding_controller(cfg.lcm_url, cfg.startup_listen_s)
+    if other is not None:
+        raise StartupError(
+            f"another controller (source {other:x}) is already commanding "
+            f"{protocol.LOWCMD} on {cfg.lcm_url}; refusing to start"
+        )
 
 
 def pipeline_mismatch(pipeline: str, m) -> str | None:
@@ -230,7 +241,6 @@ class Daemon:
         if cfg.sim:
             self._start_sim()
         self.link = LcmLink(cfg.lcm_url, self.source_id, log=self.writer.write)
-        self._refuse_if_other_controller()  # before any heavy work: never load beside another
         self.art = load(cfg)
         self.spec = ControlSpec.from_manifest(self.art.manifest)
         idle = GenRequest(
@@ -274,14 +284,6 @@ class Daemon:
             args, stdout=out, stderr=subprocess.DEVNULL, text=True, preexec_fn=die_with_parent
         )
         log(f"started rgd sim (pid {self.sim_proc.pid})")
-
-    def _refuse_if_other_controller(self) -> None:
-        time.sleep(self.cfg.startup_listen_s)
-        if not np.isnan(self.link.foreign_cmd_time):
-            raise StartupError(
-                f"another controller (source {self.link.foreign_source:x}) is already "
-                f"commanding {protocol.LOWCMD} on {self.cfg.lcm_url}; refusing to start"
-            )
 
     def _link_fault(self, now: float) -> str | None:
         t = self.link.foreign_cmd_time
@@ -541,6 +543,7 @@ def run_serve(cfg: ServeConfig) -> int:
     """Serve until a signal or ``duration_s``; returns the process exit code."""
     try:
         precheck(cfg)
+        refuse_beside_another_controller(cfg)
     except StartupError as e:
         print(f"rgd serve: {e}", file=sys.stderr)
         return e.code

@@ -145,8 +145,8 @@ def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifac
 def test_second_daemon_refused(lcm_netns, random_artifacts):
     with DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
         d.wait_state("IDLE", timeout=90)
-        # niced: the refused process's start (torch import, artifact load) must not starve
-        # the running sim on a loaded 2-core machine; what is tested is the refusal
+        # it refuses before importing torch (test_refuse_second_controller.py); niced so its
+        # Python start and artifact hashing cannot starve the running sim on 2 loaded cores
         second = [*rgd_exe(), "serve", "--artifacts", random_artifacts, "--lcm-url", lcm_netns]
         r = subprocess.run(
             ["nice", "-n", "19", *second],

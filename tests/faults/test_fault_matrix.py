@@ -179,9 +179,9 @@ def test_second_daemon_refused(lcm_netns, random_artifacts):
     with MachineWitness() as machine, Rig(random_artifacts, machine=machine) as rig:
         ours = {c.source_id for _, c in rig.lowcmds()}
         t0 = time.monotonic()
-        # niced: on 2 cores its start-up (torch import, artifact load) can starve the running
-        # sim past the 60 ms stale limit, which is CPU contention (test_cpu_contention), not
-        # what this case is about
+        # it refuses before importing torch or starting threads; niced: on 2 cores its Python
+        # start and artifact hashing could still starve the running sim past the 60 ms stale
+        # limit, which is CPU contention (test_cpu_contention), not what this case is about
         r = subprocess.run(
             [
                 "nice",
