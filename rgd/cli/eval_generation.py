@@ -32,6 +32,7 @@ def generation_cmd(
     mm_texts: Annotated[int | None, typer.Option(help=_H("mm_texts"))] = None,
     cfg_scale: Annotated[float | None, typer.Option(help=_H("cfg_scale"))] = None,
     sampling_steps: Annotated[int | None, typer.Option(help=_H("sampling_steps"))] = None,
+    temperature: Annotated[float | None, typer.Option(help=_H("temperature"))] = None,
     order: Annotated[str | None, typer.Option(help=_H("order"))] = None,
     threads: Annotated[int | None, typer.Option(help=_H("threads"))] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
@@ -49,7 +50,8 @@ def generation_cmd(
     over = {"generator": generator, "evaluator": evaluator, "replications": replications,
             "render": render, "data": data, "split": split, "out": out, "seed": seed,
             "max_items": max_items, "mm_texts": mm_texts, "cfg_scale": cfg_scale,
-            "sampling_steps": sampling_steps, "order": order, "threads": threads}  # fmt: skip
+            "sampling_steps": sampling_steps, "temperature": temperature, "order": order,
+            "threads": threads}  # fmt: skip
     try:
         cfg = get_preset(
             "eval.generation", preset, **{k: v for k, v in over.items() if v is not None}

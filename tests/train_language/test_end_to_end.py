@@ -132,21 +132,33 @@ def test_export_refuses_another_frame_rate(runs, tmp_path):
         run_export_language(tmp_path / "g30", tmp_path / "art")
 
 
-def test_evaluation_samples_in_the_order_asked(runs):
-    """``order`` reaches the sampler: the same noise in MAR's iterative order gives other
-    motions than the daemon's temporal order; temporal twice gives the same."""
+def _generated(root, **over) -> np.ndarray:
+    """Two motions of the first test caption from the quick runs, fixed noise."""
     import train.language.config  # noqa: F401
     from rgd.config import preset
     from train.language.eval_context import generate, load_context
 
+    cfg = preset("eval.generation", "quick", generator=str(root / "gen"),
+                 evaluator=str(root / "ev"), **over)  # fmt: skip
+    ctx = load_context(cfg)
+    texts = [ctx.items[0].captions[0]] * 2
+    return np.concatenate(generate(ctx, texts, [6, 6], (1, 2)))
+
+
+def test_evaluation_samples_in_the_order_asked(runs):
+    """``order`` reaches the sampler: the same noise in MAR's iterative order gives other
+    motions than the daemon's temporal order; temporal twice gives the same."""
     root, _ = runs
-    out = {}
-    for order in ("temporal", "iterative", None):
-        cfg = preset("eval.generation", "quick", generator=str(root / "gen"),
-                     evaluator=str(root / "ev"), order=order)  # fmt: skip
-        ctx = load_context(cfg)
-        texts = [ctx.items[0].captions[0]] * 2
-        out[order] = np.concatenate(generate(ctx, texts, [6, 6], (1, 2)))
+    out = {order: _generated(root, order=order) for order in ("temporal", "iterative", None)}
     assert np.array_equal(out["temporal"], out[None])  # the quick preset's order is temporal
     assert out["iterative"].shape == out["temporal"].shape
     assert not np.allclose(out["iterative"], out["temporal"])
+
+
+def test_evaluation_samples_at_the_temperature_asked(runs):
+    """``temperature`` reaches the sampler: the quick preset's own 1.0 gives what unset gives,
+    a colder head other motions from the same noise."""
+    root, _ = runs
+    out = {t: _generated(root, temperature=t) for t in (1.0, 0.5, None)}
+    assert np.array_equal(out[1.0], out[None])
+    assert not np.allclose(out[0.5], out[1.0])

@@ -177,6 +177,9 @@ class EvalGenerationConfig(RgdConfig):
     max_items: int | None = Field(None, ge=1, description="Evaluate at most this many clips.")
     cfg_scale: float | None = Field(None, ge=0.0, description="Guidance (unset: config's).")
     sampling_steps: int | None = Field(None, ge=1, description="Head steps (unset: config's).")
+    temperature: float | None = Field(
+        None, gt=0.0, le=2.0, description="Initial noise scale of the head (unset: config's)."
+    )
     order: Literal["temporal", "iterative"] | None = Field(
         None,
         description="Unmasking order: temporal (the daemon's streaming) or iterative (MAR's "

@@ -100,6 +100,7 @@ def generate(ctx: Ctx, texts: list[str], lengths: list[int], seed: tuple[int, ..
         z = generate_batch(
             ctx.gen, ctx.bank.pooled[ids].to(ctx.device), n, noise.to(ctx.device),
             cfg_scale=cfg.cfg_scale, steps=cfg.sampling_steps, order=cfg.order, order_gen=g,
+            temperature=cfg.temperature,
             **kw,
         )  # fmt: skip
         out += [x.numpy() for x in decode_latents(ctx.ae, z, n)]

@@ -143,6 +143,7 @@ def generate_batch(
     steps: int | None = None,
     order: str | None = None,
     order_gen: torch.Generator | None = None,
+    temperature: float | None = None,
 ) -> Tensor:
     """Latent tokens [B, N, token_dim] for prompts ``pooled`` [B, 384] of ``lengths`` [B]
     tokens (``noise`` [B, N, token_dim]; N = max length); positions past a row's length are
@@ -155,7 +156,7 @@ def generate_batch(
     cond = _conditions(gen, pooled, ctx, ctx_mask, cfg != 1.0)
     tokens = torch.zeros(b, n, gen.token_dim, device=dev)
     known = torch.zeros(b, n, dtype=torch.bool, device=dev)
-    noise = noise * c.temperature
+    noise = noise * (c.temperature if temperature is None else temperature)
     valid = torch.arange(n, device=dev)[None] < lengths.to(dev)[:, None]
     if (order or c.order) == "temporal":
         _temporal_cached(gen, tokens, known, valid, noise, cond, cfg, mods, coef)
