@@ -90,6 +90,7 @@ def dt_difference(data: str, clips: int = 4) -> dict:
             sim=G1SimConfig(physics_dt=dt, lowlevel_hz=hz, latency_ms=(25.0, 25.0)),
         )  # fmt: skip
         env = TrackingEnv(cfg, lib)
+        env.auto_reset = False  # a fall must not reset both runs to the same reference frame
         env.set_fixed_starts([(c, 0) for c in range(lib.num_clips)])
         env.reset()
         kp = []
