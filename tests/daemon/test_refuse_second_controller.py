@@ -75,3 +75,10 @@ def test_serve_refuses_before_the_daemon_exists(lcm_netns, random_artifacts, cap
         code = server.run_serve(cfg)
     assert code == 1
     assert "another controller (source beef)" in capsys.readouterr().err
+
+
+def test_bad_lcm_url_refused_in_one_line(random_artifacts, capsys):
+    cfg = ServeConfig(artifacts=random_artifacts, lcm_url="udpm://999.1.1.1:7667")
+    assert server.run_serve(cfg) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cannot open LCM URL 'udpm://999.1.1.1:7667'" in err[0]
