@@ -12,3 +12,19 @@ CONTROL = "RGD_CONTROL"
 STATUS = "RGD_STATUS"
 
 CHANNELS = (LOWCMD, LOWSTATE, SIM_TRUTH, PROMPT, PROMPT_EVENT, CONTROL, STATUS)
+
+
+class LcmUrlError(ValueError):
+    """LCM could not open a URL (bad address, port or provider): bad input, not a crash."""
+
+
+def open_lcm(url: str):
+    """An ``lcm.LCM`` on ``url``; a URL LCM refuses raises ``LcmUrlError`` naming it, which
+    every command turns into one line and exit 2. (lcm is imported here, not at module top,
+    so the constants above stay importable without it.)"""
+    import lcm
+
+    try:
+        return lcm.LCM(url)
+    except RuntimeError as e:  # lcm's only word for it: "Couldn't create LCM"
+        raise LcmUrlError(f"cannot open LCM URL {url!r}: {e}") from None

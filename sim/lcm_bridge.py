@@ -67,7 +67,7 @@ class SimBridge:
     def __init__(self, cfg: SimRunConfig, lc: lcm.LCM | None = None):
         self.cfg = cfg
         self.sim = G1Sim(cfg.sim)
-        self.lc = lc or lcm.LCM(cfg.lcm_url)
+        self.lc = lc or protocol.open_lcm(cfg.lcm_url)
         self.lc.subscribe(protocol.LOWCMD, self._on_cmd)
         self.stats = BridgeStats()
         self.stop = False

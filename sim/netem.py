@@ -11,7 +11,6 @@ from __future__ import annotations
 import select
 import time
 
-import lcm
 import numpy as np
 from pydantic import Field
 
@@ -41,8 +40,8 @@ class NetemConfig(RgdConfig):
 class Netem:
     def __init__(self, cfg: NetemConfig):
         self.cfg = cfg
-        self.robot = lcm.LCM(cfg.robot_url)
-        self.ctrl = lcm.LCM(cfg.controller_url)
+        self.robot = protocol.open_lcm(cfg.robot_url)
+        self.ctrl = protocol.open_lcm(cfg.controller_url)
         self.rng = np.random.default_rng(cfg.seed)
         self.t0 = time.monotonic()
         self.armed_at: float | None = self.t0 if cfg.armed else None

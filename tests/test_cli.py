@@ -63,3 +63,38 @@ def test_bad_cli_option_is_a_clear_error():
     )
     assert r.returncode == 2
     assert "latency" in r.stderr
+
+
+BAD_URL = "udpm://999.1.1.1:7667"  # LCM refuses it while parsing: no socket, no network touched
+GOOD_URL = "udpm://239.255.76.67:7699?ttl=0"
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["status", "--lcm-url", BAD_URL],
+        ["prompt", "wave", "--lcm-url", BAD_URL],
+        ["estop", "--lcm-url", BAD_URL],
+        ["sim", "--duration", "1", "--quiet", "--lcm-url", BAD_URL],
+        ["netem", "--robot-url", BAD_URL, "--controller-url", GOOD_URL, "--duration", "1"],
+    ],
+    ids=lambda a: a[0],
+)
+def test_bad_lcm_url_is_one_line_naming_it(args):
+    """Every command that opens LCM turns a URL LCM refuses into exit 2 and one rgd line
+    naming the URL, not a traceback (LCM's C library may print its own line before it)."""
+    r = subprocess.run([*rgd_exe(), *args], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    ours = [ln for ln in r.stderr.splitlines() if ln.startswith("rgd:")]
+    assert ours == [f"rgd: cannot open LCM URL '{BAD_URL}': Couldn't create LCM"]
+
+
+def test_bad_netem_option_is_a_clear_error():
+    r = subprocess.run(
+        [*rgd_exe(), "netem", "--robot-url", GOOD_URL, "--controller-url", GOOD_URL,
+         "--drop-state", "2", "--duration", "1"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 2
+    assert r.stderr.startswith("rgd: invalid netem options") and "drop_state" in r.stderr

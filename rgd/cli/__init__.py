@@ -47,11 +47,16 @@ def load_commands(argv: list[str] | None = None) -> None:
 
 
 def main() -> None:
+    from rgd.protocol import LcmUrlError
+
     load_commands()
     try:
         app()
     except KeyboardInterrupt:
         sys.exit(130)
+    except LcmUrlError as e:  # any command's --lcm-url / --robot-url: bad input, one line
+        print(f"rgd: {e}", file=sys.stderr)
+        sys.exit(2)
 
 
 __all__ = ["app", "load_commands", "main"]

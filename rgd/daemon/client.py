@@ -12,8 +12,6 @@ import uuid
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 
-import lcm
-
 import lcm_types as T
 from rgd import protocol
 from rgd.lcm_codec import try_decode
@@ -38,7 +36,7 @@ class Client:
 
     def __init__(self, url: str = protocol.DEFAULT_LCM_URL):
         self.url = url
-        self.lc = lcm.LCM(url)
+        self.lc = protocol.open_lcm(url)
         self.events: list[T.prompt_event_t] = []
         self.statuses: list[T.status_t] = []
         self.lc.subscribe(protocol.PROMPT_EVENT, self._on_event)

@@ -15,8 +15,6 @@ import threading
 import time
 from collections.abc import Callable
 
-import lcm
-
 import lcm_types as T
 from rgd import protocol
 from rgd.lcm_codec import decode, encode, try_decode
@@ -33,7 +31,7 @@ def commanding_controller(url: str, listen_s: float) -> int | None:
     """The source id of a controller already sending lowcmd on ``url`` (None if none in
     ``listen_s``). Needs only LCM: ``rgd serve`` asks before it imports torch or starts a sim,
     so a refused start costs the running robot nothing."""
-    lc = lcm.LCM(url)
+    lc = protocol.open_lcm(url)
     seen: list[int] = []
 
     def on_cmd(_channel: str, data: bytes) -> None:
@@ -65,7 +63,7 @@ class LcmLink:
         self.source_id = source_id
         self.clock = clock
         self._log = log
-        self.lc = lcm.LCM(url)
+        self.lc = protocol.open_lcm(url)
         self._lock = threading.Lock()
         self._state_raw: bytes | None = None
         self.state_rx_time = float("nan")

@@ -95,8 +95,8 @@ def refuse_beside_another_controller(cfg: ServeConfig) -> None:
     on one robot would fight over its motors. Also where a bad LCM URL is found."""
     try:
         other = commanding_controller(cfg.lcm_url, cfg.startup_listen_s)
-    except RuntimeError as e:  # lcm: "Couldn't create LCM"
-        raise StartupError(f"cannot open LCM URL {cfg.lcm_url!r}: {e}", code=2) from None
+    except protocol.LcmUrlError as e:
+        raise StartupError(str(e), code=2) from None
     if other is not None:
         raise StartupError(
             f"another controller (source {other:x}) is already commanding "
