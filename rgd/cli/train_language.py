@@ -253,6 +253,9 @@ def export_language_cmd(
     student_preset: Annotated[
         str, typer.Option(help="Size of the untrained placeholder student.")
     ] = "default",
+    cfg_scale: Annotated[
+        float | None, typer.Option(min=0.0, help="Guidance to sample at (default: the run's).")
+    ] = None,
 ) -> None:  # fmt: skip
     """Export a trained generator (+ its AE decoder) as an artifact, metrics in the manifest."""
     from policies.export import ExportError
@@ -261,7 +264,8 @@ def export_language_cmd(
 
     try:
         p = run_export_language(generator, out, name=name, eval_json=eval_json,
-                                student_preset=student_preset, evaluator_run=evaluator)  # fmt: skip
+                                student_preset=student_preset, evaluator_run=evaluator,
+                                cfg_scale=cfg_scale)  # fmt: skip
     except (ModelFileError, ExportError) as e:
         fail(str(e))
     typer.echo(f"artifact: {p} (student: untrained placeholder)")

@@ -120,6 +120,31 @@ def test_export_and_load_with_the_daemons_loader(evaluation, runs, tmp_path):
     assert torch.allclose(torch.from_numpy(tokens), eager, atol=1e-4)
 
 
+def test_export_guidance_must_match_the_shipped_evaluation(evaluation, runs, tmp_path):
+    """--cfg-scale sets the guidance the daemon samples at; the manifest's metrics must have
+    been measured at it (the run's own eval used the config's guidance)."""
+    from policies.artifact import load_artifact
+    from policies.export import ExportError
+    from train.language.export import run_export_language
+
+    root, _ = runs
+    own = json.loads((root / "gen" / "config.json").read_text())
+    assert own["net"]["cfg_scale"] != 1.5
+    with pytest.raises(ExportError, match="measured at guidance"):
+        run_export_language(
+            root / "gen", tmp_path / "refused", cfg_scale=1.5, student_preset="quick"
+        )
+    assert not (tmp_path / "refused" / "manifest.json").exists()
+    saved = json.loads((root / "gen" / "eval" / "generation_eval.json").read_text())
+    ej = tmp_path / "eval_1.5.json"  # an evaluation run at --cfg-scale 1.5
+    ej.write_text(json.dumps({**saved, "config": {**saved["config"], "cfg_scale": 1.5}}))
+    art = run_export_language(
+        root / "gen", tmp_path / "art", cfg_scale=1.5, eval_json=ej, student_preset="quick"
+    )
+    assert json.loads((art / "manifest.json").read_text())["generator"]["cfg_scale"] == 1.5
+    assert load_artifact(art).generator.cfg_scale == 1.5
+
+
 def test_export_refuses_another_frame_rate(runs, tmp_path):
     from policies.export import ExportError
     from train.language.export import run_export_language

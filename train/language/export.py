@@ -48,9 +48,11 @@ def run_export_language(
     eval_json: str | Path | None = None,
     student_preset: str = "default",
     evaluator_run: str | None = None,
+    cfg_scale: float | None = None,
 ) -> Path:
     """Write the artifact to ``out_dir`` and return it (checked by re-reading, as the daemon
-    does)."""
+    does). ``cfg_scale``: the guidance the daemon will sample at (default: the run's config);
+    the evaluation written into the manifest must have been measured at it."""
     from policies.export import ExportError, export_artifact, random_modules
     from policies.observation import FEATURE_FPS
 
@@ -63,6 +65,8 @@ def run_export_language(
         )
     student = random_modules(student_preset, seed=0, feature_dim=ae.feature_dim)[0]
     ej = Path(eval_json) if eval_json else Path(generator_run) / "eval" / RESULT_JSON
+    guidance = gen.cfg.cfg_scale if cfg_scale is None else cfg_scale
+    _check_eval_guidance(ej, guidance, gen.cfg.cfg_scale)
     training = {
         "student": PLACEHOLDER,
         "student_preset": student_preset,
@@ -79,4 +83,22 @@ def run_export_language(
     return export_artifact(
         out_dir, student, gen, ae, name=name or Path(out_dir).name, training_config=training,
         data_hash=st.get("data_hash", ""), metrics=generation_metrics(ej),
+        generation={"cfg_scale": guidance},
     )  # fmt: skip
+
+
+def _check_eval_guidance(eval_json: Path, guidance: float, run_default: float) -> None:
+    """Metrics measured at one guidance must not be shipped with a generator sampling at
+    another: the manifest would claim numbers the daemon does not reproduce."""
+    from policies.export import ExportError
+
+    if not eval_json.is_file():
+        return
+    measured = json.loads(eval_json.read_text()).get("config", {}).get("cfg_scale")
+    measured = run_default if measured is None else measured
+    if abs(measured - guidance) > 1e-9:
+        raise ExportError(
+            f"{eval_json} was measured at guidance {measured:g}; the artifact would sample at "
+            f"{guidance:g}: pass --cfg-scale {measured:g}, or an --eval-json measured at "
+            f"{guidance:g}"
+        )
