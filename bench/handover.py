@@ -2,7 +2,7 @@
 it between motions, on the real G1 model on the floor (no gantry).
 
     python bench/handover.py [--artifacts artifacts/default] [--seeds 4] [--durations 2 4]
-                             [--idle-s 6] [--json out.json]
+                             [--idle-s 6] [--settings stand+settle ...] [--json out.json]
 
 The daemon's control core (``Controller``) runs in-process against ``G1Sim`` with the sim's
 18-30 ms command latency, as ``rgd serve --sim`` does without LCM: stand up, IDLE, then a
@@ -94,7 +94,12 @@ def main() -> None:
     ap.add_argument("--durations", type=float, nargs="+", default=[2.0, 4.0])
     ap.add_argument("--idle-s", type=float, default=6.0, help="IDLE after the motion [s].")
     ap.add_argument("--json", default=None)
+    ap.add_argument(
+        "--settings", nargs="+", choices=list(SETTINGS), default=list(SETTINGS),
+        help="Hand-over settings to run (default: all).",
+    )  # fmt: skip
     a = ap.parse_args()
+    settings = {k: SETTINGS[k] for k in a.settings}
     torch.set_num_threads(1)
     art = load_artifact(a.artifacts)
     pipe = PromptPipeline(art, "latent", "fast")
@@ -105,7 +110,7 @@ def main() -> None:
     print(f"{a.artifacts}: {runs} runs per setting ({len(PROMPTS)} prompts x "
           f"{a.durations} s x {a.seeds} seeds), {a.idle_s} s of IDLE after each")  # fmt: skip
     print(f"{'setting':<18} {'falls':>6} {'in motion':>10} {'after':>6}")
-    for name, over in SETTINGS.items():
+    for name, over in settings.items():
         cfg = base.model_copy(update=over)
         when = [
             one_run(art, pipe, idle, p, d, s, a.idle_s, cfg)
@@ -131,7 +136,7 @@ def main() -> None:
     for p in PROMPTS:
         cells = "  ".join(
             f"{n}: {out[n]['by_prompt'][p]['motion']}/{out[n]['by_prompt'][p]['after']}"
-            for n in SETTINGS
+            for n in settings
         )
         print(f"  {p:<26} {cells}")
     if a.json:
