@@ -90,11 +90,19 @@ def test_bad_lcm_url_is_one_line_naming_it(args):
     assert ours == [f"rgd: cannot open LCM URL '{BAD_URL}': Couldn't create LCM"]
 
 
-def test_bad_netem_option_is_a_clear_error():
-    r = subprocess.run(
-        [*rgd_exe(), "netem", "--robot-url", GOOD_URL, "--controller-url", GOOD_URL,
-         "--drop-state", "2", "--duration", "1"],
-        capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
-    assert r.returncode == 2
-    assert r.stderr.startswith("rgd: invalid netem options") and "drop_state" in r.stderr
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (["netem", "--robot-url", GOOD_URL, "--controller-url", GOOD_URL, "--drop-state", "2"],
+         "drop_state"),
+        (["latency", "--duration", "2"], "duration_s"),
+        (["soak", "--minutes", "-1"], "minutes"),
+        (["demo", "wave", "--duration", "-1"], "duration_s"),
+    ],
+    ids=lambda a: a[0] if isinstance(a, list) else "",
+)  # fmt: skip
+def test_out_of_range_option_is_a_clear_error(args, field):
+    """Nothing starts: the typed config refuses the value and names the field."""
+    r = subprocess.run([*rgd_exe(), *args], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert r.stderr.startswith(f"rgd: invalid {args[0]} options") and field in r.stderr

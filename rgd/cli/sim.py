@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from rgd.cli.app import app, fail
+from rgd.cli.app import app, fail, options
 from sim.config import G1SimConfig, SimRunConfig
 
 _S = G1SimConfig.help
@@ -97,18 +97,14 @@ def netem_cmd(
     """Relay robot <-> controller LCM traffic with loss, stalls and clock jumps (fault tests)."""
     import signal
 
-    from pydantic import ValidationError
-
     from sim.netem import Netem, NetemConfig
 
-    try:
-        cfg = NetemConfig(
-            robot_url=robot_url, controller_url=controller_url, drop_state=drop_state,
-            drop_cmd=drop_cmd, stall_at_s=stall_at, stall_s=stall, clock_jump_at_s=clock_jump_at,
-            clock_jump_s=clock_jump, duration_s=duration, seed=seed, armed=armed,
-        )  # fmt: skip
-    except ValidationError as e:
-        fail(f"invalid netem options: {e}")
+    cfg = options(
+        NetemConfig, "netem", robot_url=robot_url, controller_url=controller_url,
+        drop_state=drop_state, drop_cmd=drop_cmd, stall_at_s=stall_at, stall_s=stall,
+        clock_jump_at_s=clock_jump_at, clock_jump_s=clock_jump, duration_s=duration, seed=seed,
+        armed=armed,
+    )  # fmt: skip
     n = Netem(cfg)
     signal.signal(signal.SIGUSR1, lambda signum, frame: n.arm())
 

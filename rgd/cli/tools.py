@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from rgd.cli.app import app, fail
+from rgd.cli.app import app, fail, options
 from rgd.protocol import DEFAULT_LCM_URL
 
 UrlOpt = Annotated[str, typer.Option("--lcm-url", help="LCM URL (UDP multicast).")]
@@ -48,7 +48,9 @@ def demo_cmd(
     """Start sim + daemon, run one prompt, write an MP4 of it and print a summary."""
     from rgd.daemon.demo import DemoConfig, format_demo, run_demo
 
-    cfg = DemoConfig(
+    cfg = options(
+        DemoConfig,
+        "demo",
         prompt=prompt,
         out=out,
         strip=strip,
@@ -94,7 +96,9 @@ def latency_cmd(
     )
 
     tmp = None if log_dir else tempfile.TemporaryDirectory(prefix="rgd-latency-")
-    cfg = LatencyConfig(
+    cfg = options(
+        LatencyConfig,
+        "latency",
         artifacts=artifacts,
         duration_s=duration,
         student_iters=student_iters,
@@ -158,7 +162,9 @@ def soak_cmd(
     """Run sim + daemon with prompts for a while; report memory, misses, jitter, faults."""
     from rgd.daemon.soak import SoakConfig, run_soak
 
-    cfg = SoakConfig(
+    cfg = options(
+        SoakConfig,
+        "soak",
         minutes=minutes,
         artifacts=artifacts,
         prompt_every_s=prompt_every,
