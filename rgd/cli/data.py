@@ -11,7 +11,7 @@ from typing import Annotated
 
 import typer
 
-from rgd.cli.app import app, fail
+from rgd.cli.app import app, fail, options
 from train.data.build import DataBuildConfig, DataImportConfig, DataShowConfig
 from train.retarget.config import ProcessConfig
 
@@ -190,15 +190,10 @@ def show_cmd(
     height: Annotated[int, typer.Option(help=_S("height"))] = 544,
 ) -> None:
     """Render the human skeleton and the retargeted G1 side by side to an MP4."""
-    from pydantic import ValidationError
-
     if not os.environ.get("DISPLAY"):
         os.environ.setdefault("MUJOCO_GL", "egl")  # before anything imports mujoco
-    try:
-        cfg = DataShowConfig(clip=clip, out=out, data=data, human=human, setting=setting,
-                             fps=fps, width=width, height=height)  # fmt: skip
-    except ValidationError as e:
-        fail(f"invalid show options: {e}")
+    cfg = options(DataShowConfig, "show", clip=clip, out=out, data=data, human=human,
+                  setting=setting, fps=fps, width=width, height=height)  # fmt: skip
     from train.data.build import run_data_show
 
     try:

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from rgd.cli.app import app, fail
+from rgd.cli.app import app, fail, options
 from rgd.daemon.config import ServeConfig
 from rgd.protocol import DEFAULT_LCM_URL
 
@@ -42,35 +42,32 @@ def serve_cmd(
     ] = None,
 ) -> None:
     """Run the controller daemon: fixed-rate LCM loop, safety state machine, prompts."""
-    from pydantic import ValidationError
-
     from rgd.daemon.server import run_serve
 
-    try:
-        cfg = ServeConfig(
-            sim=sim,
-            artifacts=artifacts,
-            pipeline=pipeline,
-            retarget=retarget,
-            rate_hz=rate,
-            lcm_url=lcm_url,
-            log_dir=log_dir,
-            idle_control=idle_control,
-            idle_prompt=idle_prompt,
-            settle_max_s=settle_max_s,
-            settle_latent=settle_latent,
-            duration_s=duration,
-            cpu=cpu,
-            rt_priority=rt_priority,
-            generator_sched=generator_sched,
-            generator_nice=generator_nice,
-            first_token_timeout_s=first_token_timeout,
-            noise=noise,
-            seed=seed,
-            sim_args=tuple(sim_arg or ()),
-        )
-    except ValidationError as e:
-        fail(f"invalid serve options: {e}")
+    cfg = options(
+        ServeConfig,
+        "serve",
+        sim=sim,
+        artifacts=artifacts,
+        pipeline=pipeline,
+        retarget=retarget,
+        rate_hz=rate,
+        lcm_url=lcm_url,
+        log_dir=log_dir,
+        idle_control=idle_control,
+        idle_prompt=idle_prompt,
+        settle_max_s=settle_max_s,
+        settle_latent=settle_latent,
+        duration_s=duration,
+        cpu=cpu,
+        rt_priority=rt_priority,
+        generator_sched=generator_sched,
+        generator_nice=generator_nice,
+        first_token_timeout_s=first_token_timeout,
+        noise=noise,
+        seed=seed,
+        sim_args=tuple(sim_arg or ()),
+    )
     raise typer.Exit(run_serve(cfg))
 
 
