@@ -116,6 +116,24 @@ def test_episode_truncates_at_the_clip_end(lib):
     env.close()
 
 
+def test_hold_goes_on_past_the_clip_end_on_its_last_frame(lib):
+    env = make(lib, num_envs=1, hold_s=0.1)  # 5 control steps past the last frame
+    n = int(lib.length[2])
+    last_q = lib.joint_pos[lib.start[2] + n - 1]
+    env.set_fixed_starts([(2, n - 2)])
+    env.reset()
+    assert env.hold_frames == 5
+    for k in range(6):
+        res = env.step(np.zeros((1, 23)))
+        assert not res.terminated[0]
+        assert bool(res.truncated[0]) == (k == 5)
+        if k < 5:  # frame n-1 is the clip's last; after it the reference stays there
+            assert env.frame[0] == n - 1 + k and env.past_end()[0] == (k > 0)
+            np.testing.assert_array_equal(env.ref(0)["q"][0], last_q)
+    assert res.episodes[0]["steps"] == 6 and res.episodes[0]["frame"] == n - 1 + 5
+    env.close()
+
+
 def test_deviation_beyond_threshold_terminates(lib):
     term = TerminationConfig(start_m=0.05, end_m=0.05, schedule="fixed")
     env = make(lib, num_envs=1, termination=term)

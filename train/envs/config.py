@@ -209,6 +209,13 @@ class TrackingEnvConfig(RgdConfig):
     action_clip: float = Field(10.0, gt=0.0, description="Clip actions to +-this [-].")
     proprio_history: int = Field(5, ge=1, le=10, description="Proprio steps the teacher sees.")
     max_episode_s: float = Field(20.0, gt=0.0, description="Episode cap [s].")
+    hold_s: float = Field(
+        0.0,
+        ge=0.0,
+        le=5.0,
+        description="After a clip's last frame the episode goes on this long [s] with the "
+        "reference held at that frame (the daemon's settle phase); 0: it ends with the clip.",
+    )
     min_start_frames_left: int = Field(
         10, ge=1, description="Start at least this many frames before a clip's end."
     )

@@ -118,6 +118,15 @@ class TrackingEnv:
         return self.obs_dim + ob.CRITIC_EXTRA_DIM
 
     @property
+    def hold_frames(self) -> int:
+        """Control steps an episode goes on past its clip's last frame (``hold_s``)."""
+        return round(self.cfg.hold_s / self.dt)
+
+    def past_end(self) -> np.ndarray:
+        """(N,) bool: the env is in its hold, past its clip's last frame."""
+        return self.frame > self.lib.length[self.clip] - 1
+
+    @property
     def threshold(self) -> float:
         return self.curriculum.threshold
 
@@ -309,7 +318,7 @@ class TrackingEnv:
         dev = np.linalg.norm(s["keybody_pos"] - r["keybody"], axis=-1).mean(1)
         fallen = self._fallen(s["qpos"], r) | self._foot_off(s["keybody_pos"], r)
         terminated = (dev > self.threshold) | fallen | s["unstable"]
-        end = self.frame >= self.lib.length[self.clip] - 1
+        end = self.frame >= self.lib.length[self.clip] - 1 + self.hold_frames
         cap = self.steps * self.dt >= self.cfg.max_episode_s
         truncated = (end | cap) & ~terminated
         contact, touchdown = self._contacts(s)
@@ -343,8 +352,9 @@ class TrackingEnv:
             ids = np.flatnonzero(done)
             for i in ids:
                 self.clips.update(int(self.clip[i]), bool(terminated[i]))
-            for i in ids[terminated[ids]]:
-                self.cas.update(int(self.clip[i]), int(self.frame[i]))
+            for i in ids[terminated[ids]]:  # a failure while holding counts at the last frame
+                c = int(self.clip[i])
+                self.cas.update(c, int(min(self.frame[i], self.lib.length[c] - 1)))
             self.reset(ids)
         return StepResult(
             obs=self.obs.copy(), critic_obs=self.critic_obs.copy(), reward=reward,

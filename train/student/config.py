@@ -17,7 +17,10 @@ from pydantic import Field, model_validator
 from policies.config import StudentConfig
 from policies.manifest import MANIFEST_FILE
 from rgd.config import RgdConfig, register_preset
+from rgd.daemon.config import ServeConfig
 from train.data.heldout import ExcludeFamilies
+
+_SERVE = ServeConfig.model_fields  # the idle latent as rgd serve makes it, by default
 
 
 class DaggerConfig(RgdConfig):
@@ -47,6 +50,14 @@ class DaggerConfig(RgdConfig):
     noise: Literal["zero", "gaussian"] = Field(
         "zero", description="DDIM start noise of the student's rollout actions (as rgd serve)."
     )
+    settle_s: float = Field(
+        0.0,
+        ge=0.0,
+        le=5.0,
+        description="Each episode goes on this long [s] past its clip's end, as rgd serve's "
+        "settle phase does: the teacher labels holding the last frame, the latent student sees "
+        "the idle prompt's latent (settle_latent=idle). 0: episodes end with the clip.",
+    )
 
 
 class StudentTrainConfig(RgdConfig):
@@ -70,6 +81,19 @@ class StudentTrainConfig(RgdConfig):
     generated_variants: int = Field(
         2, ge=1, le=16, description="Generated latent sequences per clip (captions x seeds)."
     )
+    idle_prompt: str = Field(
+        _SERVE["idle_prompt"].default,
+        description="The daemon's idle prompt (the settle phase's latent).",
+    )
+    idle_duration_s: float = Field(
+        _SERVE["idle_duration_s"].default,
+        gt=0.0,
+        le=30.0,
+        description="Length of the idle latent [s] (rgd serve's).",
+    )
+    idle_variants: int = Field(
+        4, ge=1, le=16, description="Idle latents generated (seeds seed..seed+N-1)."
+    )
     out: str = Field("runs/student", description="Run folder.")
     train_split: str = Field("train", description="Split list the student trains on.")
     max_clips: int | None = Field(None, ge=1, description="Use at most this many clips.")
@@ -90,7 +114,14 @@ class StudentTrainConfig(RgdConfig):
     def _check(self):
         if self.latents != "encode" and self.generator is None:
             raise ValueError(f"latents {self.latents!r} needs a generator run")
+        if self.needs_idle_latent and self.generator is None:
+            raise ValueError("dagger.settle_s > 0 needs a generator (the idle prompt's latent)")
         return self
+
+    @property
+    def needs_idle_latent(self) -> bool:
+        """A latent student with a settle phase (an explicit one holds its last reference)."""
+        return self.net.kind != "explicit" and self.dagger.settle_s > 0
 
     @property
     def needs_autoencoder(self) -> bool:

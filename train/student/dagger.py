@@ -32,7 +32,7 @@ from policies.observation import ACTION_DIM, HISTORY_DIM, REFERENCE_DIM, action_
 from policies.student_fast import fast_student
 from policies.teacher import TeacherActorCritic
 from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
-from train.student.latents import ClipLatents
+from train.student.latents import ClipLatents, IdleLatents
 
 
 class NonFiniteRollout(RuntimeError):
@@ -119,6 +119,7 @@ class DaggerCollector:
         ddim_steps: int,
         noise: str = "zero",
         seed: int = 0,
+        idle: IdleLatents | None = None,
     ):
         if not explicit and latents is None:
             raise ValueError("a latent-conditioned student needs latents")
@@ -131,13 +132,32 @@ class DaggerCollector:
         self.variant = (
             latents.draw(env.clip, self.rng) if latents is not None else np.zeros(env.n, np.int64)
         )
+        if env.hold_frames and not explicit and idle is None:
+            raise ValueError("episodes with a settle phase need the idle latent")
+        self.idle = idle
+        self.idle_variant = np.zeros(env.n, np.int64)
+        self.idle_offset_s = np.zeros(env.n)
+        if idle is not None:
+            self._draw_idle(np.arange(env.n))
+
+    def _draw_idle(self, ids: np.ndarray) -> None:
+        """A fresh idle sequence and loop phase per env: the daemon's idle latent loops from
+        its own start, so the settle phase begins at any of its tokens."""
+        v = self.rng.integers(len(self.idle.sequences), size=len(ids))
+        self.idle_variant[ids] = v
+        self.idle_offset_s[ids] = self.rng.uniform(0.0, self.idle.length_s[v])
 
     def condition(self) -> np.ndarray:
         """(N, C): latent token at each env's time, or its reference targets (explicit)."""
         e = self.env
         if self.explicit:
             return e.obs[:, -REFERENCE_DIM:].copy()
-        return self.latents.tokens(e.clip, self.variant, e.frame)
+        z = self.latents.tokens(e.clip, self.variant, e.frame)
+        past = np.flatnonzero(e.past_end()) if self.idle is not None else ()
+        if len(past):  # the settle phase: the idle latent, timed from the clip's end
+            t = (e.frame[past] - e.lib.length[e.clip[past]]) / e.lib.fps
+            z[past] = self.idle.tokens(self.idle_variant[past], self.idle_offset_s[past] + t)
+        return z
 
     def labels(self) -> tuple[np.ndarray, np.ndarray]:
         """The teacher's absolute targets (N, 23) and their home-relative form (the labels)."""
@@ -191,6 +211,8 @@ class DaggerCollector:
             done = np.flatnonzero(res.terminated | res.truncated)
             if len(done) and self.latents is not None:
                 self.variant[done] = self.latents.draw(env.clip[done], self.rng)
+            if len(done) and self.idle is not None:
+                self._draw_idle(done)
             episodes += len(res.episodes)
             failures += sum(ep["failed"] for ep in res.episodes)
         n = steps * env.n

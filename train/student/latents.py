@@ -72,6 +72,44 @@ class ClipLatents:
         return np.array([int(rng.integers(len(self.variants[c]))) for c in clip], dtype=np.int64)
 
 
+@dataclass
+class IdleLatents:
+    """The idle prompt's token sequences (one per seed), looped as the daemon loops its idle
+    latent: the condition of the settle phase after a motion (``settle_latent=idle``)."""
+
+    sequences: list[np.ndarray]
+    token_hz: float = TOKEN_HZ
+
+    def __post_init__(self) -> None:
+        if not self.sequences or any(len(v) == 0 for v in self.sequences):
+            raise LatentError("idle latent: empty token sequence")
+
+    @property
+    def length_s(self) -> np.ndarray:
+        return np.array([len(v) / self.token_hz for v in self.sequences])
+
+    def tokens(self, variant: np.ndarray, elapsed_s: np.ndarray) -> np.ndarray:
+        """(N, 64) token of sequence ``variant`` at ``elapsed_s`` (looped)."""
+        return np.stack(
+            [
+                self.sequences[v][token_slot(float(t), self.token_hz, len(self.sequences[v]), True)]
+                for v, t in zip(variant, elapsed_s, strict=True)
+            ]
+        ).astype(np.float32)
+
+
+def generate_idle_latents(
+    art_dir: Path, prompt: str, duration_s: float, variants: int, seed: int
+) -> IdleLatents:
+    """The idle prompt through the artifact's generator as ``rgd serve`` generates it (its
+    ``--seed`` is the first of ``variants`` consecutive seeds)."""
+    from policies.artifact import load_artifact
+
+    gen = load_artifact(art_dir).generator
+    seqs = [gen.generate(prompt, duration_s, seed + k) for k in range(variants)]
+    return IdleLatents([np.asarray(z, np.float32) for z in seqs])
+
+
 def clip_motions(data: str | Path, split: str | None, max_clips: int | None) -> list[G1Motion]:
     """The G1 motions a ``MotionLibrary.from_dir(data, split, max_clips)`` holds, in order
     (for their captions and sources)."""

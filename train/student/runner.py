@@ -33,9 +33,11 @@ from train.student.dagger import (
     update,
 )
 from train.student.latents import (
+    IdleLatents,
     LatentError,
     build_latents,
     export_generator,
+    generate_idle_latents,
     generator_sha256,
 )
 from train.teacher import checkpoint as ck
@@ -58,6 +60,7 @@ def student_env_config(teacher_env: dict, cfg: StudentTrainConfig) -> TrackingEn
     """The teacher's environment (its action mode and observation sizes must hold), with the
     student run's env count, seed, fixed termination and randomization switch."""
     fields = {**teacher_env, "num_envs": cfg.num_envs, "nthread": cfg.nthread, "seed": cfg.seed}
+    fields["hold_s"] = cfg.dagger.settle_s
     thr = cfg.dagger.termination_m
     fields["termination"] = TerminationConfig(start_m=thr, end_m=thr, schedule="fixed").model_dump()
     fields["assist"] = AssistConfig().model_dump()  # the student learns what it will meet: none
@@ -89,6 +92,7 @@ class StudentTrainer:
             raise LatentError(f"latents {cfg.latents!r} need --autoencoder (an autoencoder run)")
         self.ae = load_autoencoder(cfg.autoencoder)[0] if cfg.needs_autoencoder else None
         self.generator_sha256: str | None = None  # the generator.ts that made the latents
+        self.idle: IdleLatents | None = None  # the settle phase's condition
         self.latents = None if self.explicit else self._latents()
         torch.manual_seed(cfg.seed)
         self.student = build_student(cfg.net)
@@ -102,7 +106,7 @@ class StudentTrainer:
         self.env = TrackingEnv(self.env_cfg, self.lib)
         self.collector = DaggerCollector(
             self.env, self.teacher, self.student, self.latents, self.buffer, self.explicit,
-            self._ddim_steps(), d.noise, cfg.seed,
+            self._ddim_steps(), d.noise, cfg.seed, idle=self.idle,
         )  # fmt: skip
         self.iteration, self.normalized = 0, False
         self.probe: dict[str, torch.Tensor] | None = None
@@ -119,23 +123,30 @@ class StudentTrainer:
     def _ddim_steps(self) -> int:
         return 1 if self.cfg.net.kind == "mlp" else self.cfg.net.ddim_steps
 
+    def _generator_art(self) -> Path | None:
+        """The generator the latents come from: a shipped artifact as it is (its files are
+        checked when it loads), else the run's generator exported once into this run."""
+        cfg = self.cfg
+        if cfg.generator is None:
+            return None
+        art = Path(cfg.generator)
+        if not cfg.generator_artifact:
+            art = self.run_dir / "latents" / "generator"
+        if not (art / "manifest.json").is_file():
+            export_generator(cfg.generator, art)
+        self.generator_sha256 = generator_sha256(art)
+        return art
+
     def _latents(self):
         cfg = self.cfg
-        art = None
-        if cfg.latents != "encode":
-            # a shipped artifact as it is (its files are checked when it loads), else the run's
-            # generator exported once into this run
-            art = (
-                Path(cfg.generator)
-                if cfg.generator_artifact
-                else self.run_dir / "latents" / "generator"
+        art = self._generator_art() if cfg.latents != "encode" or cfg.needs_idle_latent else None
+        if cfg.needs_idle_latent:
+            self.idle = generate_idle_latents(
+                art, cfg.idle_prompt, cfg.idle_duration_s, cfg.idle_variants, cfg.seed
             )
-            if not (art / "manifest.json").is_file():
-                export_generator(cfg.generator, art)
-            self.generator_sha256 = generator_sha256(art)
         return build_latents(
-            cfg.data, self.motions, self.ae, cfg.latents, art, cfg.generated_variants, cfg.seed,
-            self.lib.fps,
+            cfg.data, self.motions, self.ae, cfg.latents, art if cfg.latents != "encode" else None,
+            cfg.generated_variants, cfg.seed, self.lib.fps,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ one iteration
