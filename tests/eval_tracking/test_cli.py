@@ -69,10 +69,13 @@ def test_through_lcm_one_short_clip(lcm_netns, quick_artifacts, eval_data, tmp_p
     r = subprocess.run(
         [*rgd_exe(), "eval", "tracking", "--artifacts", quick_artifacts, "--data",
          str(eval_data), "--split", "test", "--clips", "1", "--through-lcm", "--gantry",
-         "--lcm-url", lcm_netns, "--json", str(out), "--log-dir", str(tmp_path / "logs")],
+         "--lcm-url", lcm_netns, "--json", str(out), "--log-dir", str(tmp_path / "logs"),
+         "--seed", "3"],
         capture_output=True, text=True, timeout=280,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
+    served = [json.loads(p.read_text()) for p in (tmp_path / "logs").rglob("serve_config.json")]
+    assert served and all(c["seed"] == 3 for c in served)  # the daemon generates at --seed
     res = json.loads(out.read_text())
     _check(res, 1)
     assert res["mode"] == "through_lcm" and res["not_run"] == {}

@@ -12,7 +12,7 @@ from policies.observation import LATENT_DIM, TOKEN_HZ
 from rgd.daemon.config import ServeConfig
 from rgd.daemon.controller import Motion
 from tests.student.conftest import quick_student_config
-from train.student.latents import IdleLatents, generate_idle_latents
+from train.student.latents import IdleLatents, LatentError, generate_idle_latents
 from train.student.runner import StudentTrainer
 
 
@@ -68,9 +68,11 @@ def test_settle_episodes_condition_on_the_idle_latent(student_data, teacher_file
 def test_a_settle_phase_needs_the_generator_of_the_idle_latent(
     student_data, teacher_file, autoencoder_run, tmp_path
 ):
-    with pytest.raises(ValueError, match="settle_s > 0 needs a generator"):
-        quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "r",
-                             dagger={"settle_s": 1.0})  # fmt: skip
+    cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "r",
+                               dagger={"settle_s": 1.0})  # fmt: skip
+    with pytest.raises(LatentError, match="settle_s=1 needs --generator"):
+        StudentTrainer(cfg)
+    assert not (tmp_path / "r").exists()  # refused before anything is written
     explicit = quick_student_config(student_data, teacher_file, None, tmp_path / "x",
                                     dagger={"settle_s": 1.0}, net={"kind": "explicit"})  # fmt: skip
     assert not explicit.needs_idle_latent  # it holds its last reference target instead

@@ -39,7 +39,12 @@ class EvalTrackingConfig(RgdConfig):
     )
     json_path: str | None = Field(None, description="Write the results to this JSON.")
     video_dir: str | None = Field(None, description="MP4s of the best and worst clip here.")
-    seed: int = Field(0, ge=0, description="Generation seed (clip k uses seed + k).")
+    seed: int = Field(
+        0,
+        ge=0,
+        description="Generation seed: in-process clip k uses seed + k; through LCM it is "
+        "rgd serve --seed, which generates every prompt at it.",
+    )
     max_envs: int = Field(64, ge=1, le=4096, description="In-process: envs per wave.")
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (through-LCM).")
     gantry: bool = Field(False, description="Through-LCM: hang the robot on the gantry.")

@@ -60,15 +60,23 @@ def session_records(log: Path, runs: list[dict], lib: MotionLibrary) -> dict[int
     return out
 
 
+def serve_args(cfg) -> tuple[str, ...]:
+    """``rgd serve``'s options for this evaluation: the explicit pipeline for a reference
+    student, and ``--seed``, the seed the daemon generates every prompt (and its idle
+    latent) at."""
+    explicit = read_manifest(Path(cfg.artifacts)).student.condition == "reference"
+    pipe = ("--pipeline", "explicit", "--retarget", cfg.retarget) if explicit else ()
+    return (*pipe, "--seed", str(cfg.seed))
+
+
 class _Session:
     def __init__(self, cfg, log_dir: Path):
         # on the gantry (a test rig), as in the end-to-end tests, a 0.5 s motor timeout keeps a
         # CPU-starved machine from tripping the robot's command timeout
         sim_args = ("--gantry", "--motor-timeout", "0.5") if cfg.gantry else ()
         self.log_dir = log_dir
-        explicit = read_manifest(Path(cfg.artifacts)).student.condition == "reference"
-        extra = ("--pipeline", "explicit", "--retarget", cfg.retarget) if explicit else ()
-        self.d = DaemonProcess(cfg.artifacts, cfg.lcm_url, log_dir, extra, sim_args=sim_args)
+        self.d = DaemonProcess(cfg.artifacts, cfg.lcm_url, log_dir, serve_args(cfg),
+                               sim_args=sim_args)  # fmt: skip
         self.d.__enter__()
         self.runs: list[dict] = []
         try:

@@ -3,7 +3,9 @@
 * ``paper``: the paper's student (4 x 256 AdaLN-MLP denoiser, x0-prediction), many envs, a
   large aggregated buffer.
 * ``default``: what DAgger can do on 2 CPU cores within a session: 32 envs, the default
-  student, a 60k-sample buffer, beta annealed from 1 to 0 over the first 100 iterations.
+  student, a 60k-sample buffer, beta annealed from 1 to 0 over the first 100 iterations,
+  episodes that go on through rgd serve's settle phase (2 s on the idle latent): a student
+  trained without it fell after most motions on a generator's idle latent it never saw.
 * ``quick``: seconds, for CI and smoke runs (the quick student sizes).
 """
 
@@ -21,6 +23,7 @@ from rgd.daemon.config import ServeConfig
 from train.data.heldout import ExcludeFamilies
 
 _SERVE = ServeConfig.model_fields  # the idle latent as rgd serve makes it, by default
+SETTLE_S = _SERVE["settle_max_s"].default  # default/paper: episodes as long as serve's settle
 
 
 class DaggerConfig(RgdConfig):
@@ -114,8 +117,6 @@ class StudentTrainConfig(RgdConfig):
     def _check(self):
         if self.latents != "encode" and self.generator is None:
             raise ValueError(f"latents {self.latents!r} needs a generator run")
-        if self.needs_idle_latent and self.generator is None:
-            raise ValueError("dagger.settle_s > 0 needs a generator (the idle prompt's latent)")
         return self
 
     @property
@@ -164,7 +165,7 @@ def _quick() -> StudentTrainConfig:
 
 @register_preset("train.student", "default")
 def _default() -> StudentTrainConfig:
-    return StudentTrainConfig(out="runs/student")
+    return StudentTrainConfig(out="runs/student", dagger=DaggerConfig(settle_s=SETTLE_S))
 
 
 @register_preset("train.student", "paper")
@@ -180,6 +181,7 @@ def _paper() -> StudentTrainConfig:
             updates_per_iter=64,
             batch_size=4096,
             lr=1e-4,
+            settle_s=SETTLE_S,
         ),
         iterations=5000,
         save_every=100,

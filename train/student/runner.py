@@ -88,6 +88,11 @@ class StudentTrainer:
         self.lib = MotionLibrary.from_motions(self.motions)
         self.data_hash = data_hash([p for p, _ in sel])
         self.explicit = cfg.net.kind == "explicit"
+        if cfg.needs_idle_latent and cfg.generator is None:
+            raise LatentError(
+                f"dagger.settle_s={cfg.dagger.settle_s:g} needs --generator (the idle prompt's "
+                "latent, as rgd serve makes it), or --set dagger.settle_s=0"
+            )
         if cfg.needs_autoencoder and cfg.autoencoder is None:
             raise LatentError(f"latents {cfg.latents!r} need --autoencoder (an autoencoder run)")
         self.ae = load_autoencoder(cfg.autoencoder)[0] if cfg.needs_autoencoder else None
