@@ -12,7 +12,12 @@ from policies.observation import LATENT_DIM, TOKEN_HZ
 from rgd.daemon.config import ServeConfig
 from rgd.daemon.controller import Motion
 from tests.student.conftest import quick_student_config
-from train.student.latents import IdleLatents, LatentError, generate_idle_latents
+from train.student.latents import (
+    IdleLatents,
+    LatentError,
+    generate_idle_latents,
+    load_generator_runner,
+)
 from train.student.runner import StudentTrainer
 
 
@@ -40,8 +45,8 @@ def test_settle_episodes_condition_on_the_idle_latent(student_data, teacher_file
                                dagger={"settle_s": 0.3, "steps_per_env": 4})  # fmt: skip
     assert cfg.idle_prompt == ServeConfig().idle_prompt  # what the daemon loops after motions
     tr = StudentTrainer(cfg)
-    want = generate_idle_latents(shipped, cfg.idle_prompt, cfg.idle_duration_s,
-                                 cfg.idle_variants, cfg.seed)  # fmt: skip
+    want = generate_idle_latents(load_generator_runner(shipped), cfg.idle_prompt,
+                                 cfg.idle_duration_s, cfg.idle_variants, cfg.seed)  # fmt: skip
     for a, b in zip(tr.idle.sequences, want.sequences, strict=True):
         np.testing.assert_array_equal(a, b)
     env, col = tr.env, tr.collector

@@ -98,14 +98,19 @@ class IdleLatents:
         ).astype(np.float32)
 
 
-def generate_idle_latents(
-    art_dir: Path, prompt: str, duration_s: float, variants: int, seed: int
-) -> IdleLatents:
-    """The idle prompt through the artifact's generator as ``rgd serve`` generates it (its
-    ``--seed`` is the first of ``variants`` consecutive seeds)."""
+def load_generator_runner(art_dir: Path):
+    """An artifact's ``GeneratorRunner`` (what ``rgd serve`` runs), loaded once for the clips'
+    latents and the idle latent."""
     from policies.artifact import load_artifact
 
-    gen = load_artifact(art_dir).generator
+    return load_artifact(art_dir).generator
+
+
+def generate_idle_latents(
+    gen, prompt: str, duration_s: float, variants: int, seed: int
+) -> IdleLatents:
+    """The idle prompt through ``gen`` (a ``GeneratorRunner``) as ``rgd serve`` generates it
+    (its ``--seed`` is the first of ``variants`` consecutive seeds)."""
     seqs = [gen.generate(prompt, duration_s, seed + k) for k in range(variants)]
     return IdleLatents([np.asarray(z, np.float32) for z in seqs])
 
@@ -176,20 +181,18 @@ def generator_sha256(art_dir: Path) -> str:
 
 
 def generate_clip_latents(
-    art_dir: Path, motions: list[G1Motion], variants: int, seed: int
+    gen, motions: list[G1Motion], variants: int, seed: int
 ) -> list[list[np.ndarray]]:
     """Per clip ``variants`` token sequences generated from its captions (cycled) with its
-    duration, through ``GeneratorRunner`` (what ``rgd serve`` runs for ``rgd prompt``)."""
-    from policies.artifact import load_artifact
-
-    art = load_artifact(art_dir)
+    duration, through ``gen``, a ``GeneratorRunner`` (what ``rgd serve`` runs for ``rgd
+    prompt``)."""
     out = []
     for c, m in enumerate(motions):
         caps = m.captions or [m.name.replace("_", " ")]
         out.append(
             [
                 np.asarray(
-                    art.generator.generate(caps[k % len(caps)], m.duration_s, seed + 1000 * c + k),
+                    gen.generate(caps[k % len(caps)], m.duration_s, seed + 1000 * c + k),
                     np.float32,
                 )
                 for k in range(variants)
@@ -203,12 +206,13 @@ def build_latents(
     motions: list[G1Motion],
     ae,
     latents: str = "encode",
-    generator_art: Path | None = None,
+    generator=None,
     variants: int = 1,
     seed: int = 0,
     fps: float = 50.0,
 ) -> ClipLatents:
-    """The latents of ``motions`` (library order) by the configured source."""
+    """The latents of ``motions`` (library order) by the configured source; ``generator``
+    (a ``GeneratorRunner``) for the generated ones."""
     per_clip: list[list[np.ndarray]] = [[] for _ in motions]
     sources = []
     if latents in ("encode", "both"):
@@ -216,9 +220,9 @@ def build_latents(
             per_clip[c].append(z)
         sources.append("encode")
     if latents in ("generate", "both"):
-        if generator_art is None:
+        if generator is None:
             raise LatentError(f"latents {latents!r} need a generator")
-        for c, zs in enumerate(generate_clip_latents(generator_art, motions, variants, seed)):
+        for c, zs in enumerate(generate_clip_latents(generator, motions, variants, seed)):
             per_clip[c].extend(zs)
         sources.append("generate")
     return ClipLatents(per_clip, fps=fps, sources=tuple(sources))

@@ -39,6 +39,7 @@ from train.student.latents import (
     export_generator,
     generate_idle_latents,
     generator_sha256,
+    load_generator_runner,
 )
 from train.teacher import checkpoint as ck
 from train.teacher.runner import TrainingStopped, _Stop
@@ -144,14 +145,16 @@ class StudentTrainer:
 
     def _latents(self):
         cfg = self.cfg
-        art = self._generator_art() if cfg.latents != "encode" or cfg.needs_idle_latent else None
+        wants = cfg.latents != "encode" or cfg.needs_idle_latent
+        art = self._generator_art() if wants else None
+        gen = load_generator_runner(art) if art is not None else None
         if cfg.needs_idle_latent:
             self.idle = generate_idle_latents(
-                art, cfg.idle_prompt, cfg.idle_duration_s, cfg.idle_variants, cfg.seed
+                gen, cfg.idle_prompt, cfg.idle_duration_s, cfg.idle_variants, cfg.seed
             )
         return build_latents(
-            cfg.data, self.motions, self.ae, cfg.latents, art if cfg.latents != "encode" else None,
-            cfg.generated_variants, cfg.seed, self.lib.fps,
+            cfg.data, self.motions, self.ae, cfg.latents, gen, cfg.generated_variants, cfg.seed,
+            self.lib.fps,
         )  # fmt: skip
 
     # ------------------------------------------------------------------ one iteration
