@@ -10,11 +10,11 @@ import struct
 class prompt_event_t(object):
     """ What happened to a prompt (rgd serve -> clients). """
 
-    __slots__ = ["utime", "id", "kind", "reason", "since_prompt_ms", "first_token_ms", "full_latent_ms", "motion_s", "pipeline", "text_ms", "generate_ms", "decode_ms", "retarget_ms"]
+    __slots__ = ["utime", "id", "kind", "reason", "since_prompt_ms", "first_token_ms", "full_latent_ms", "motion_s", "pipeline", "text_ms", "generate_ms", "decode_ms", "retarget_ms", "seed"]
 
-    __typenames__ = ["int64_t", "string", "int8_t", "string", "double", "double", "double", "double", "string", "double", "double", "double", "double"]
+    __typenames__ = ["int64_t", "string", "int8_t", "string", "double", "double", "double", "double", "string", "double", "double", "double", "double", "int64_t"]
 
-    __dimensions__ = [None, None, None, None, None, None, None, None, None, None, None, None, None]
+    __dimensions__ = [None, None, None, None, None, None, None, None, None, None, None, None, None, None]
 
     ACCEPTED = 0
     REJECTED = 1
@@ -78,6 +78,12 @@ class prompt_event_t(object):
         """ LCM Type: double """
         self.retarget_ms = 0.0
         """ LCM Type: double """
+        self.seed = 0
+        """
+        the seed the prompt is generated at (rgd prompt --seed to repeat it; -1: rejected)
+        LCM Type: int64_t
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -101,7 +107,7 @@ class prompt_event_t(object):
         buf.write(struct.pack('>I', len(__pipeline_encoded)+1))
         buf.write(__pipeline_encoded)
         buf.write(b"\0")
-        buf.write(struct.pack(">dddd", self.text_ms, self.generate_ms, self.decode_ms, self.retarget_ms))
+        buf.write(struct.pack(">ddddq", self.text_ms, self.generate_ms, self.decode_ms, self.retarget_ms, self.seed))
 
     @staticmethod
     def decode(data: bytes):
@@ -125,13 +131,13 @@ class prompt_event_t(object):
         self.since_prompt_ms, self.first_token_ms, self.full_latent_ms, self.motion_s = struct.unpack(">dddd", buf.read(32))
         __pipeline_len = struct.unpack('>I', buf.read(4))[0]
         self.pipeline = buf.read(__pipeline_len)[:-1].decode('utf-8', 'replace')
-        self.text_ms, self.generate_ms, self.decode_ms, self.retarget_ms = struct.unpack(">dddd", buf.read(32))
+        self.text_ms, self.generate_ms, self.decode_ms, self.retarget_ms, self.seed = struct.unpack(">ddddq", buf.read(40))
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if prompt_event_t in parents: return 0
-        tmphash = (0x77b09bff67209d6f) & 0xffffffffffffffff
+        tmphash = (0x5c8da5e025d3b66f) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

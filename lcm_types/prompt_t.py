@@ -10,11 +10,11 @@ import struct
 class prompt_t(object):
     """ A text prompt for the daemon (rgd prompt -> rgd serve). """
 
-    __slots__ = ["utime", "id", "text", "duration_s"]
+    __slots__ = ["utime", "id", "text", "duration_s", "seed"]
 
-    __typenames__ = ["int64_t", "string", "string", "double"]
+    __typenames__ = ["int64_t", "string", "string", "double", "int64_t"]
 
-    __dimensions__ = [None, None, None, None]
+    __dimensions__ = [None, None, None, None, None]
 
     def __init__(self):
         self.utime = 0
@@ -37,6 +37,13 @@ class prompt_t(object):
         LCM Type: double
         """
 
+        self.seed = 0
+        """
+        generation seed (same text, duration and seed: the same motion); < 0: the daemon's
+        rgd serve --seed
+        LCM Type: int64_t
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -54,7 +61,7 @@ class prompt_t(object):
         buf.write(struct.pack('>I', len(__text_encoded)+1))
         buf.write(__text_encoded)
         buf.write(b"\0")
-        buf.write(struct.pack(">d", self.duration_s))
+        buf.write(struct.pack(">dq", self.duration_s, self.seed))
 
     @staticmethod
     def decode(data: bytes):
@@ -74,13 +81,13 @@ class prompt_t(object):
         self.id = buf.read(__id_len)[:-1].decode('utf-8', 'replace')
         __text_len = struct.unpack('>I', buf.read(4))[0]
         self.text = buf.read(__text_len)[:-1].decode('utf-8', 'replace')
-        self.duration_s = struct.unpack(">d", buf.read(8))[0]
+        self.duration_s, self.seed = struct.unpack(">dq", buf.read(16))
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if prompt_t in parents: return 0
-        tmphash = (0xe9420d10827140fd) & 0xffffffffffffffff
+        tmphash = (0xe9981fed3492bab6) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

@@ -79,13 +79,21 @@ def prompt_cmd(
     ] = None,
     wait: Annotated[bool, typer.Option("--wait", help="Wait until the motion ends.")] = False,
     timeout: Annotated[float, typer.Option(help="Give up waiting after this long [s].")] = 60.0,
+    seed: Annotated[
+        int | None,
+        typer.Option(
+            min=0,
+            help="Generation seed: the same text, duration and seed give the same motion "
+            "(default: the daemon's --seed; the accepted line prints the one used).",
+        ),
+    ] = None,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
 ) -> None:
     """Send a prompt to the daemon and print accepted / started / finished with timings."""
     from rgd.daemon.client import NoDaemon, run_prompt
 
     try:
-        res = run_prompt(lcm_url, text, duration, wait, timeout, echo=typer.echo)
+        res = run_prompt(lcm_url, text, duration, wait, timeout, echo=typer.echo, seed=seed)
     except NoDaemon as e:
         fail(str(e), code=3)
     except TimeoutError as e:

@@ -107,14 +107,17 @@ class Client:
         duration_s: float | None = None,
         prompt_id: str | None = None,
         raw_text: bytes | None = None,
+        seed: int | None = None,
     ) -> str:
-        """Publish a prompt; ``raw_text`` sends arbitrary bytes as the text (for tests)."""
+        """Publish a prompt; ``seed`` None: the daemon's own; ``raw_text`` sends arbitrary
+        bytes as the text (for tests)."""
         pid = prompt_id or uuid.uuid4().hex[:12]
         msg = T.prompt_t()
         msg.utime = time.time_ns() // 1000
         msg.id = pid
         msg.text = text
         msg.duration_s = float(duration_s) if duration_s else 0.0
+        msg.seed = -1 if seed is None else int(seed)
         data = msg.encode() if raw_text is None else _encode_raw_prompt(msg, raw_text)
         self.lc.publish(protocol.PROMPT, data)
         return pid
@@ -153,7 +156,7 @@ def _encode_raw_prompt(msg: T.prompt_t, text: bytes) -> bytes:
     body = struct.pack(">q", msg.utime)
     for s in (msg.id.encode(), text):
         body += struct.pack(">I", len(s) + 1) + s + b"\0"
-    body += struct.pack(">d", msg.duration_s)
+    body += struct.pack(">dq", msg.duration_s, msg.seed)
     return T.prompt_t._get_packed_fingerprint() + body
 
 
@@ -174,11 +177,12 @@ def run_prompt(
     wait: bool = False,
     timeout: float = 60.0,
     echo=print,
+    seed: int | None = None,
 ) -> PromptResult:
     """``rgd prompt``: send, report each event, return them."""
     c = Client(url)
     time.sleep(0.05)  # let the subscription settle before the answer can come back
-    pid = c.send_prompt(text, duration_s)
+    pid = c.send_prompt(text, duration_s, seed=seed)
     res = PromptResult(pid)
     for e in c.follow(pid, wait, timeout):
         kind = EVENT_NAMES.get(e.kind, str(e.kind))
@@ -193,6 +197,8 @@ def describe_event(kind: str, e: T.prompt_event_t) -> str:
         parts.append(f"reason: {e.reason}")
     if kind != "rejected":
         parts.append(f"+{e.since_prompt_ms:.1f} ms")
+    if kind == "accepted" and e.seed >= 0:
+        parts.append(f"seed {e.seed}")
     if e.first_token_ms >= 0:
         parts.append(f"first token {e.first_token_ms:.1f} ms")
     if e.full_latent_ms >= 0:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import io
 import struct
 import unicodedata
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import lcm_types as T
 
@@ -22,6 +22,7 @@ class Prompt:
     duration_s: float | None
     utime: int
     rx_time: float
+    seed: int | None = None  # None: the daemon's own seed (``rgd serve --seed``)
 
 
 class PromptRejected(ValueError):
@@ -40,10 +41,11 @@ def decode_prompt(data: bytes, rx_time: float) -> Prompt:
         (utime,) = struct.unpack(">q", buf.read(8))
         pid = _read_string(buf, "id")
         text = _read_string(buf, "text", prompt_id=pid)
-        (duration,) = struct.unpack(">d", buf.read(8))
+        (duration, seed) = struct.unpack(">dq", buf.read(16))
     except struct.error:
         raise PromptRejected("truncated prompt_t message") from None
-    return Prompt(pid, text, duration if duration > 0 else None, utime, rx_time)
+    dur = duration if duration > 0 else None
+    return Prompt(pid, text, dur, utime, rx_time, seed if seed >= 0 else None)
 
 
 def _read_string(buf: io.BytesIO, field: str, prompt_id: str = "") -> str:
@@ -135,4 +137,4 @@ class PromptGate:
         except PromptRejected as e:
             e.prompt_id = p.id
             raise
-        return Prompt(p.id, text, p.duration_s, p.utime, p.rx_time)
+        return replace(p, text=text)

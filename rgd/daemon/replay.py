@@ -19,6 +19,7 @@ DECODERS = {
     protocol.LOWCMD: T.lowcmd_t,
     protocol.SIM_TRUTH: T.sim_truth_t,
     protocol.STATUS: T.status_t,
+    protocol.PROMPT: T.prompt_t,
     protocol.PROMPT_EVENT: T.prompt_event_t,
     protocol.CONTROL: T.control_t,
 }

@@ -15,7 +15,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -190,7 +190,8 @@ class Daemon:
         if new == Mode.DAMP:  # prompts still being generated end too: none starts after reset
             for pid, p in list(self.prompts.items()):
                 self.prompts.pop(pid)
-                self._event("preempted", pid, f"fault: {reason}", (now - p.rx_time) * 1e3)
+                since_ms = (now - p.rx_time) * 1e3
+                self._event("preempted", pid, f"fault: {reason}", since_ms, seed=p.seed)
                 log(f"prompt {pid} preempted: fault: {reason}")
         self.publish_status(now)
 
@@ -209,6 +210,7 @@ class Daemon:
             motion.full_latent_ms,
             len(motion.tokens) / self.spec.token_hz,
             motion.stages_first if kind == "started" else motion.stages,
+            seed=p.seed,
         )
         log(f"prompt {p.id} {kind}{': ' + reason if reason else ''}")
 
@@ -222,6 +224,7 @@ class Daemon:
         full_ms: float = -1.0,
         motion_s: float = -1.0,
         stages: dict | None = None,
+        seed: int | None = None,
     ) -> None:
         ev = T.prompt_event_t()
         ev.utime = time.time_ns() // 1000
@@ -234,6 +237,7 @@ class Daemon:
         ev.generate_ms = float(st.get("generate", -1.0))
         ev.decode_ms = float(st.get("decode", -1.0))
         ev.retarget_ms = float(st.get("retarget", -1.0))
+        ev.seed = -1 if seed is None else seed
         self.link.publish_msg(protocol.PROMPT_EVENT, ev)
 
     # ------------------------------------------------------------------ start / stop
@@ -420,9 +424,11 @@ class Daemon:
             self._event("rejected", e.prompt_id, e.reason, (now - rx) * 1e3)
             log(f"prompt {e.prompt_id or '?'} rejected: {e.reason}")
             return
+        if p.seed is None:
+            p = replace(p, seed=self.cfg.seed)
         self.prompts[p.id] = p
-        self._event("accepted", p.id, "", (now - rx) * 1e3)
-        self.worker.request(GenRequest(p.id, p.text, p.duration_s, self.cfg.seed, rx))
+        self._event("accepted", p.id, "", (now - rx) * 1e3, seed=p.seed)
+        self.worker.request(GenRequest(p.id, p.text, p.duration_s, p.seed, rx))
 
     def _worker_result(self, kind: str, rid: str, info: dict, now: float) -> None:
         ctrl = self.ctrl

@@ -9,9 +9,9 @@ from rgd.daemon.client import _encode_raw_prompt
 from rgd.daemon.prompts import PromptGate, PromptRejected, TokenBucket, decode_prompt
 
 
-def raw(text: str | bytes, pid: str = "p1", duration: float = 0.0) -> bytes:
+def raw(text: str | bytes, pid: str = "p1", duration: float = 0.0, seed: int = -1) -> bytes:
     m = T.prompt_t()
-    m.utime, m.id, m.duration_s = 1, pid, duration
+    m.utime, m.id, m.duration_s, m.seed = 1, pid, duration, seed
     if isinstance(text, bytes):
         return _encode_raw_prompt(m, text)
     m.text = text
@@ -112,3 +112,16 @@ def test_strict_decode_matches_lcm_for_valid_input():
     p = decode_prompt(raw("kick with the left leg", pid="k", duration=2.5), 0.0)
     m = T.prompt_t.decode(raw("kick with the left leg", pid="k", duration=2.5))
     assert (p.id, p.text, p.duration_s) == (m.id, m.text, m.duration_s)
+
+
+@pytest.mark.parametrize("seed,expect", [(-1, None), (-5, None), (0, 0), (7, 7), (2**40, 2**40)])
+def test_prompt_seed_decoded_negative_means_the_daemons(seed, expect):
+    p = decode_prompt(raw("walk forward", seed=seed), 0.0)
+    assert p.seed == expect
+    assert gate().admit(raw("  walk   forward ", seed=seed), 0.0).seed == expect
+
+
+def test_raw_prompt_carries_the_seed():
+    m = T.prompt_t()
+    m.utime, m.id, m.seed = 1, "s", 11
+    assert decode_prompt(_encode_raw_prompt(m, b"walk"), 0.0).seed == 11

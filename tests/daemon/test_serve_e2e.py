@@ -37,8 +37,9 @@ def kinds(events) -> list[str]:
 def test_serve_reaches_idle_prompt_runs_and_sigterm_damps(lcm_netns, random_artifacts):
     with DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
         d.wait_state("IDLE", timeout=90)
-        pid = d.client.send_prompt("wave your right hand", 2.0)
+        pid = d.client.send_prompt("wave your right hand", 2.0, seed=7)
         evs = wait_prompt_end(d.client, pid, 30)
+        assert {e.seed for e in evs} == {7}  # the prompt's own seed, echoed in every event
         assert kinds(evs)[:2] == ["accepted", "started"], [
             (k, e.reason) for k, e in zip(kinds(evs), evs, strict=True)
         ]
@@ -117,6 +118,7 @@ def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifac
             evs = wait_prompt_end(c, pid, 5)
             assert kinds(evs) == ["rejected"], name
             assert evs[0].reason, name
+            assert evs[0].seed == -1, name
         before = c.status()
         flood = []
         for _ in range(100):  # a flood: 100 prompts per second
@@ -131,6 +133,8 @@ def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifac
             == 100
         )
         assert after.prompts_rejected - before.prompts_rejected >= 85
+        accepted = [e for pid in flood for e in c.prompt_events(pid) if e.kind == 0]
+        assert accepted and {e.seed for e in accepted} == {0}  # no seed given: rgd serve's
         rejected = [e for pid in flood for e in c.prompt_events(pid) if e.kind == 1]
         assert len(rejected) >= 80 and all(e.reason for e in rejected)
         assert {e.reason for e in rejected} <= {

@@ -9,6 +9,8 @@ import subprocess
 
 import pytest
 
+from rgd import protocol
+from rgd.daemon.replay import read_log
 from tests.conftest import rgd_exe
 
 KEYS = {"success", "e_mpjpe", "e_mpkpe", "clips", "families", "per_clip", "mode"}
@@ -75,7 +77,10 @@ def test_through_lcm_one_short_clip(lcm_netns, quick_artifacts, eval_data, tmp_p
     )  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
     served = [json.loads(p.read_text()) for p in (tmp_path / "logs").rglob("serve_config.json")]
-    assert served and all(c["seed"] == 3 for c in served)  # the daemon generates at --seed
+    assert served and all(c["seed"] == 3 for c in served)  # the idle latent at --seed
+    logs = list((tmp_path / "logs").glob("session_*/rgd-*.lcmlog"))
+    sent = [m for log in logs for m in read_log(log).of(protocol.PROMPT)]
+    assert [m.seed for m in sent] == [3]  # clip 0's prompt carries seed + 0, as in-process
     res = json.loads(out.read_text())
     _check(res, 1)
     assert res["mode"] == "through_lcm" and res["not_run"] == {}

@@ -42,8 +42,8 @@ class EvalTrackingConfig(RgdConfig):
     seed: int = Field(
         0,
         ge=0,
-        description="Generation seed: in-process clip k uses seed + k; through LCM it is "
-        "rgd serve --seed, which generates every prompt at it.",
+        description="Generation seed: clip k is generated at seed + k, in-process and "
+        "through LCM (its prompt carries the seed), so both see the same motion.",
     )
     max_envs: int = Field(64, ge=1, le=4096, description="In-process: envs per wave.")
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (through-LCM).")

@@ -1,6 +1,7 @@
 """Tracking through the full stack: ``rgd serve --sim`` (``rgd sim`` with its 18-30 ms
 command latency as a child) over LCM, each clip driven from its caption and duration as
-``rgd prompt "CAPTION" --duration T`` drives it.
+``rgd prompt "CAPTION" --duration T --seed S`` drives it (S = seed + clip index, the
+in-process evaluation's generation seed, so both see the same motion).
 
 An explicit-reference student's session runs ``rgd serve --pipeline explicit`` (decode,
 retarget, track). One session (sim + daemon, ``rgd.daemon.harness.DaemonProcess``) runs
@@ -62,8 +63,8 @@ def session_records(log: Path, runs: list[dict], lib: MotionLibrary) -> dict[int
 
 def serve_args(cfg) -> tuple[str, ...]:
     """``rgd serve``'s options for this evaluation: the explicit pipeline for a reference
-    student, and ``--seed``, the seed the daemon generates every prompt (and its idle
-    latent) at."""
+    student, and ``--seed``, the seed of the daemon's idle latent (each prompt carries its
+    own, ``seed + clip``, as in-process)."""
     explicit = read_manifest(Path(cfg.artifacts)).student.condition == "reference"
     pipe = ("--pipeline", "explicit", "--retarget", cfg.retarget) if explicit else ()
     return (*pipe, "--seed", str(cfg.seed))
@@ -128,7 +129,7 @@ def run_through_lcm(
             text = m.captions[0] if m.captions else m.name.replace("_", " ")
             dur = float(lib.length[c]) / FPS
             echo(f"clip {c + 1}/{len(motions)} {m.name}: {text!r} ({dur:.1f} s)")
-            pid = sess.d.client.send_prompt(text, dur)
+            pid = sess.d.client.send_prompt(text, dur, seed=cfg.seed + c)
             evs = wait_prompt_end(sess.d.client, pid, dur + cfg.timeout_s)
             started = [e for e in evs if e.kind == 2]
             if started:
