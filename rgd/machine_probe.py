@@ -111,6 +111,29 @@ class MachineWitness:
         return {"late_wakeups": len(hits), "late_wakeups_with_machine_stall": n}
 
 
+_CPU_FIELDS = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
+
+
+def cpu_times() -> dict[str, int] | None:
+    """The machine's CPU time counters (``/proc/stat``, all CPUs), or None off Linux."""
+    try:
+        first = Path("/proc/stat").read_text().splitlines()[0].split()
+    except (OSError, IndexError):
+        return None
+    if first[0] != "cpu" or len(first) < 1 + len(_CPU_FIELDS):
+        return None
+    return dict(zip(_CPU_FIELDS, map(int, first[1 : 1 + len(_CPU_FIELDS)]), strict=True))
+
+
+def steal_pct(before: dict[str, int] | None, after: dict[str, int] | None) -> float | None:
+    """Percent of the CPU time between two ``cpu_times`` readings that the hypervisor gave to
+    other guests (steal): time no process here could run, whatever its priority."""
+    if not before or not after:
+        return None
+    total = sum(after.values()) - sum(before.values())
+    return round(100.0 * (after["steal"] - before["steal"]) / total, 1) if total > 0 else None
+
+
 def merge(paths: list[Path]) -> dict | None:
     """One witness from the per-CPU probes' files."""
     runs = [json.loads(p.read_text()) for p in paths]

@@ -53,3 +53,15 @@ def test_witness_merges_one_probe_per_cpu():
     assert f"one probe per CPU ({len(w._procs)})" in w.result["scheduling"]
     assert [g for g in w.stalls_near(t, before_s=0.1, after_s=0.5) if g[1] >= 0.25]
     assert not w.stalls_near(t - 5.0, before_s=0.1, after_s=0.1)
+
+
+def test_steal_pct_is_the_stolen_share_of_all_cpu_time():
+    from rgd.machine_probe import cpu_times, steal_pct
+
+    a = dict.fromkeys(("user", "nice", "system", "idle", "iowait", "irq", "softirq"), 0)
+    b = {**a, "user": 60, "idle": 20}
+    assert steal_pct({**a, "steal": 0}, {**b, "steal": 20}) == 20.0
+    assert steal_pct({**a, "steal": 5}, {**a, "steal": 5}) is None  # no time passed
+    assert steal_pct(None, {**b, "steal": 1}) is None
+    now = cpu_times()
+    assert now is None or set(now) >= {"user", "idle", "steal"}

@@ -29,6 +29,7 @@ ONLY = {
     "latency": "tools",
     "replay": "tools",
     "soak": "tools",
+    "spy": "tools",
 }
 
 

@@ -37,9 +37,11 @@ def _echo(quiet: bool):
 def _report(res: dict, title: str, json_path: str | None) -> None:
     from rich.console import Console
 
-    from train.eval_tracking.report import table
+    from train.eval_tracking.report import host_line, table
 
     Console().print(table(res, title))
+    if line := host_line(res.get("host")):
+        typer.echo(line)
     for tag, p in res.get("videos", {}).items():
         typer.echo(f"video ({tag}): {p}")
     if json_path:

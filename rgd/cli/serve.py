@@ -87,13 +87,19 @@ def prompt_cmd(
             "(default: the daemon's --seed; the accepted line prints the one used).",
         ),
     ] = None,
+    json_out: Annotated[
+        bool, typer.Option("--json", help="Print each event as a line of JSON (all its fields).")
+    ] = False,
     lcm_url: UrlOpt = DEFAULT_LCM_URL,
 ) -> None:
-    """Send a prompt to the daemon and print accepted / started / finished with timings."""
+    """Send a prompt to the daemon and print accepted / started / finished with timings
+    (exit 1: rejected, or with --wait not finished; 3: no daemon; 4: timed out)."""
     from rgd.daemon.client import NoDaemon, run_prompt
 
     try:
-        res = run_prompt(lcm_url, text, duration, wait, timeout, echo=typer.echo, seed=seed)
+        res = run_prompt(
+            lcm_url, text, duration, wait, timeout, echo=typer.echo, seed=seed, as_json=json_out
+        )
     except NoDaemon as e:
         fail(str(e), code=3)
     except TimeoutError as e:

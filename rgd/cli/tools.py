@@ -1,4 +1,4 @@
-"""``rgd demo``, ``rgd latency`` and ``rgd replay``."""
+"""``rgd demo``, ``rgd latency``, ``rgd replay``, ``rgd soak`` and ``rgd spy``."""
 
 from __future__ import annotations
 
@@ -193,3 +193,33 @@ def soak_cmd(
         typer.echo(f"{k:18s} {res[k]}")
     if json_path:
         Path(json_path).write_text(json.dumps(res, indent=2))
+
+
+@app.command("spy")
+def spy_cmd(
+    lcm_url: UrlOpt = DEFAULT_LCM_URL,
+    print_classpath: Annotated[
+        bool,
+        typer.Option(
+            "--print-classpath",
+            help="Only print the CLASSPATH with rgd's types, for any LCM Java tool "
+            "(CLASSPATH=$(rgd spy --print-classpath) lcm-logplayer-gui LOG).",
+        ),
+    ] = False,
+    rebuild: Annotated[bool, typer.Option(help="Rebuild the types jar.")] = False,
+) -> None:
+    """lcm-spy with rgd's message types: every channel decoded, field by field (the types
+    are compiled to a jar once, with lcm-gen -j and the JDK's javac)."""
+    import os
+
+    from rgd.lcm_java import JavaToolsError, build_types_jar, spy_command, tool_classpath
+
+    try:
+        jar = build_types_jar(force=rebuild)
+        if print_classpath:
+            typer.echo(tool_classpath(jar))
+            return
+        argv, env = spy_command(lcm_url, jar)
+    except JavaToolsError as e:
+        fail(str(e))
+    os.execvpe(argv[0], argv, env)

@@ -5,6 +5,7 @@ Used by ``rgd prompt``, ``rgd status``, ``rgd estop|reset|stop`` and by tests an
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import time
@@ -178,8 +179,9 @@ def run_prompt(
     timeout: float = 60.0,
     echo=print,
     seed: int | None = None,
+    as_json: bool = False,
 ) -> PromptResult:
-    """``rgd prompt``: send, report each event, return them."""
+    """``rgd prompt``: send, report each event (a line of text, or of JSON), return them."""
     c = Client(url)
     time.sleep(0.05)  # let the subscription settle before the answer can come back
     pid = c.send_prompt(text, duration_s, seed=seed)
@@ -187,8 +189,14 @@ def run_prompt(
     for e in c.follow(pid, wait, timeout):
         kind = EVENT_NAMES.get(e.kind, str(e.kind))
         res.events.append((kind, e))
-        echo(describe_event(kind, e))
+        echo(json.dumps(event_dict(kind, e)) if as_json else describe_event(kind, e))
     return res
+
+
+def event_dict(kind: str, e: T.prompt_event_t) -> dict:
+    """One prompt event as a JSON-ready dict (``rgd prompt --json``): every field of the
+    message, ``kind`` by name."""
+    return {**{k: getattr(e, k) for k in e.__slots__}, "kind": kind}
 
 
 def describe_event(kind: str, e: T.prompt_event_t) -> str:

@@ -14,9 +14,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
 import lcm_types as T
 from rgd import protocol
+from rgd.cli import app, load_commands
 from rgd.daemon.client import EVENT_NAMES, Client
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log
@@ -252,6 +254,20 @@ def test_status_fields(lcm_netns, random_artifacts):
         assert 45 < s.loop_rate_hz < 55
         assert "STAND->IDLE" in s.last_transition
         assert s.inference_ms > 0
+        # rgd prompt, the command a user types, run in this (warm) process: a new Python
+        # process starting beside sim and daemon on a 2-core host can starve the sim
+        load_commands(["prompt"])
+        runner, cli = CliRunner(), ["prompt", "--lcm-url", lcm_netns, "--json"]
+        r = runner.invoke(app, [*cli, "wave", "--duration", "1", "--seed", "5", "--wait"])
+        assert r.exit_code == 0, r.output
+        evs = [json.loads(line) for line in r.stdout.splitlines()]
+        assert [e["kind"] for e in evs] == ["accepted", "started", "finished"]
+        assert {e["seed"] for e in evs} == {5} and len({e["id"] for e in evs}) == 1
+        assert evs[-1]["motion_s"] == pytest.approx(1.0, abs=0.21)
+        r = runner.invoke(app, [*cli, "1234 !!!"])
+        assert r.exit_code == 1
+        (ev,) = map(json.loads, r.stdout.splitlines())
+        assert ev["kind"] == "rejected" and ev["reason"] == "prompt has no words"
         assert d.stop() == 0
     ticks = np.load(d.log_dir / "ticks.npz")
     assert ticks["ticks"].shape[1] == len(ticks["fields"])

@@ -84,6 +84,12 @@ def test_through_lcm_one_short_clip(lcm_netns, quick_artifacts, eval_data, tmp_p
     res = json.loads(out.read_text())
     _check(res, 1)
     assert res["mode"] == "through_lcm" and res["not_run"] == {}
+    host = res["host"]  # the machine's conditions, so a busy host's figures are told apart
+    assert (
+        host["daemon_ticks"] > 50 and 0 <= host["daemon_missed_deadlines"] <= host["daemon_ticks"]
+    )
+    assert host["cpu_steal_pct"] is None or 0 <= host["cpu_steal_pct"] <= 100
+    assert "host: CPU steal" in r.stdout
     assert res["per_clip"][0]["frames"] == 60  # the 1.2 s reference at 50 Hz
     assert res["e_mpkpe"] < 1.0  # root-relative: a robot on the gantry stays within reach
     assert list((tmp_path / "logs").glob("session_*/rgd-*.lcmlog"))

@@ -91,3 +91,13 @@ def test_nearest_sample():
     assert _nearest(stamps, np.array([-5.0, 4.0, 6.0, 15.0, 29.0, 99.0])).tolist() == [
         0, 0, 1, 1, 3, 3
     ]  # fmt: skip
+
+
+def test_host_line_flags_a_busy_host():
+    from train.eval_tracking.report import host_line
+
+    quiet = {"cpu_steal_pct": 0.4, "daemon_ticks": 9000, "daemon_missed_deadlines": 0}
+    assert host_line(quiet) == "host: CPU steal 0.4 %, daemon missed 0 of 9000 deadlines"
+    assert "busy host" in host_line({**quiet, "cpu_steal_pct": 20.0})
+    assert "busy host" in host_line({**quiet, "daemon_missed_deadlines": 3})
+    assert host_line(None) is None

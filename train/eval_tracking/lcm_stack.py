@@ -25,6 +25,7 @@ from rgd import protocol
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log
+from rgd.machine_probe import cpu_times, steal_pct
 from train.envs.motion_lib import MotionLibrary
 from train.eval_tracking.report import align_reference
 
@@ -97,19 +98,31 @@ class _Session:
         self.d.stop()
         return self.d.log_file()
 
+    def loop_figures(self) -> tuple[int, int]:
+        """(ticks, missed deadlines) of this session's daemon loop (0, 0 if it left none)."""
+        try:
+            s = self.d.summary()
+        except (OSError, ValueError):
+            return 0, 0
+        return int(s.get("ticks", 0)), int(s.get("missed_deadlines", 0))
+
 
 def run_through_lcm(
     lib: MotionLibrary, motions, cfg, log_root: Path, echo=lambda m: None
-) -> tuple[dict[int, dict], dict[int, str]]:
-    """Records of every clip of ``lib`` tracked through LCM, and the clips that did not run
-    (rejected or never started) with the reason."""
+) -> tuple[dict[int, dict], dict[int, str], dict]:
+    """Records of every clip of ``lib`` tracked through LCM, the clips that did not run
+    (rejected or never started) with the reason, and the machine's conditions (``host``)."""
     records: dict[int, dict] = {}
     missing: dict[int, str] = {}
     sess: _Session | None = None
     k = 0
+    loop = [0, 0]  # ticks, missed deadlines over every session
+    cpu0 = cpu_times()
 
     def close(s: _Session) -> None:
         log = s.close()
+        for i, v in enumerate(s.loop_figures()):
+            loop[i] += v
         if s.runs:
             records.update(session_records(log, s.runs, lib))
 
@@ -145,4 +158,16 @@ def run_through_lcm(
     finally:
         if sess is not None:
             close(sess)
-    return records, missing
+    return records, missing, host_conditions(cpu0, cpu_times(), *loop)
+
+
+def host_conditions(cpu0: dict | None, cpu1: dict | None, ticks: int, missed: int) -> dict:
+    """What the machine did to the real-time stack while it ran: a through-LCM figure from
+    a run with CPU time stolen by the hypervisor, or with loop deadlines missed, is not
+    comparable with one from a quiet machine."""
+    return {
+        "cpu_steal_pct": steal_pct(cpu0, cpu1),
+        "daemon_ticks": ticks,
+        "daemon_missed_deadlines": missed,
+        "daemon_missed_pct": round(100.0 * missed / ticks, 2) if ticks else None,
+    }

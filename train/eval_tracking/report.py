@@ -109,6 +109,22 @@ def table(res: dict, title: str):
     return t
 
 
+NOISY_STEAL_PCT = 5.0  # above this, or with any missed deadline, the host is called busy
+
+
+def host_line(host: dict | None) -> str | None:
+    """One line on the machine's conditions during a through-LCM run, with a warning when
+    they make the figures incomparable with a quiet machine's."""
+    if not host:
+        return None
+    steal, missed = host.get("cpu_steal_pct"), host.get("daemon_missed_deadlines", 0)
+    parts = [f"CPU steal {steal:g} %" if steal is not None else "CPU steal unknown",
+             f"daemon missed {missed} of {host.get('daemon_ticks', 0)} deadlines"]  # fmt: skip
+    busy = (steal or 0.0) > NOISY_STEAL_PCT or missed > 0
+    note = " (a busy host: not comparable with a quiet machine's figures)" if busy else ""
+    return "host: " + ", ".join(parts) + note
+
+
 def write_json(res: dict, path: str | Path) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)

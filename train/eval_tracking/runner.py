@@ -42,13 +42,14 @@ def run_eval_tracking(cfg: EvalTrackingConfig, echo=lambda m: None) -> dict:
     motions = clip_motions(data, cfg.split, cfg.clips)
     manifest = read_manifest(Path(cfg.artifacts))
     missing: dict[int, str] = {}
+    host = None
     if cfg.through_lcm:
         from train.eval_tracking.lcm_stack import run_through_lcm
 
         tmp = None if cfg.log_dir else tempfile.TemporaryDirectory(prefix="rgd-evaltrack-")
         root = Path(cfg.log_dir or tmp.name)
         try:
-            records, missing = run_through_lcm(lib, motions, cfg, root, echo)
+            records, missing, host = run_through_lcm(lib, motions, cfg, root, echo)
         finally:
             if tmp is not None:
                 tmp.cleanup()
@@ -80,6 +81,8 @@ def run_eval_tracking(cfg: EvalTrackingConfig, echo=lambda m: None) -> dict:
         "data": data, "split": cfg.split, "not_run": {lib.names[c]: r for c, r in missing.items()},
         "config": cfg.model_dump(mode="json"),
     }  # fmt: skip
+    if host is not None:
+        res["host"] = host
     if cfg.video_dir and records:
         ran = [c for c in range(lib.num_clips) if c in records]
         b, w = best_and_worst([clips[c] for c in ran])
