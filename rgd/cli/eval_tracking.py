@@ -61,6 +61,7 @@ def tracking_cmd(
     autoencoder: Annotated[str | None, typer.Option(help=_H("autoencoder"))] = None,
     reference: Annotated[str | None, typer.Option(help=_H("reference"))] = None,
     retarget: Annotated[str | None, typer.Option(help=_H("retarget"))] = None,
+    start: Annotated[str | None, typer.Option(help=_H("start"))] = None,
     preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
     seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
     gantry: Annotated[bool, typer.Option("--gantry", help=_H("gantry"))] = False,
@@ -77,7 +78,7 @@ def tracking_cmd(
     over = {"artifacts": artifacts, "data": data, "split": split, "through_lcm": through_lcm,
             "clips": clips, "json_path": json_path, "video_dir": video_dir, "latents": latents,
             "autoencoder": autoencoder, "reference": reference, "retarget": retarget,
-            "seed": seed, "gantry": gantry or None,
+            "seed": seed, "gantry": gantry or None, "start": start,
             "lcm_url": lcm_url, "log_dir": log_dir}  # fmt: skip
     cfg = _config("eval.tracking", preset, over)
     from train.eval_tracking.runner import run_eval_tracking

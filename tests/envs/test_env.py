@@ -37,6 +37,28 @@ def test_rsi_matches_the_reference_frame(lib):
     env.close()
 
 
+def test_stand_start_is_home_at_rest_where_the_clip_starts_facing_its_heading(lib):
+    """``start_pose="stand"``: as a motion starts under rgd serve, from a robot standing
+    still, not from the clip's first frame; with home held it stays standing."""
+    env = make(lib, num_envs=2, start_pose="stand")
+    env.set_fixed_starts([(0, 0), (1, 37)])
+    env.reset()
+    s, r, ix = env.batch.gather(), env.ref(0), env.batch.idx
+    np.testing.assert_allclose(s["qpos"][:, ix.qpos_adr], np.tile(G1.home_q, (2, 1)))
+    assert np.abs(s["qvel"]).max() == 0.0
+    np.testing.assert_allclose(s["qpos"][:, 0:2], r["root_pos"][:, 0:2], atol=1e-9)
+    assert np.all(s["qpos"][:, 2] >= G1.root_height_home - 1e-9)
+    yaw = [rpy(q)[2] for q in s["qpos"][:, 3:7]]
+    np.testing.assert_allclose(yaw, env.yaw_ref, atol=1e-9)
+    np.testing.assert_allclose(env.q_des, np.tile(G1.home_q, (2, 1)))
+    h = env.student_obs().reshape(2, 10, 75)  # the history: 10 standing steps
+    assert np.abs(h[:, :, :69]).max() < 1e-9
+    for _ in range(50):  # 1 s holding home
+        env.step_targets(np.tile(G1.home_q, (2, 1)))
+    assert np.all(env.batch.gather()["qpos"][:, 2] > 0.6)  # up (the 10 Hz gains let it sag)
+    env.close()
+
+
 def test_observation_layout_and_student_history(lib):
     env = make(lib, num_envs=2)
     assert env.obs.shape == (2, 5 * 75 + 62 + 69) and env.obs_dim == 506

@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 
+import numpy as np
 import pytest
 
 from rgd import protocol
@@ -93,3 +94,27 @@ def test_through_lcm_one_short_clip(lcm_netns, quick_artifacts, eval_data, tmp_p
     assert res["per_clip"][0]["frames"] == 60  # the 1.2 s reference at 50 Hz
     assert res["e_mpkpe"] < 1.0  # root-relative: a robot on the gantry stays within reach
     assert list((tmp_path / "logs").glob("session_*/rgd-*.lcmlog"))
+
+
+def test_stand_start_in_process_begins_at_home_with_the_reference_moved_there(
+    quick_artifacts, eval_data
+):
+    """``--start stand``: each clip from a robot standing at home, as through LCM, and the
+    reference moved to where it stands (as the LCM evaluation moves it)."""
+    from policies.artifact import load_artifact
+    from sim.g1_facts import G1
+    from train.envs.motion_lib import MotionLibrary
+    from train.eval_tracking.config import EvalTrackingConfig
+    from train.eval_tracking.inprocess import run_inprocess
+    from train.student.latents import clip_motions
+
+    cfg = EvalTrackingConfig(artifacts=quick_artifacts, data=str(eval_data), start="stand")
+    lib = MotionLibrary.from_dir(str(eval_data), "test", None)
+    motions = clip_motions(str(eval_data), "test", None)
+    rec = run_inprocess(load_artifact(quick_artifacts), lib, motions, cfg, str(eval_data))
+    for c, r in rec.items():
+        assert len(r["q"]) == int(lib.length[c])
+        np.testing.assert_allclose(r["q"][0], G1.home_q, atol=1e-9)
+        np.testing.assert_allclose(r["root_ref"][0, :2], r["root"][0, :2], atol=1e-9)
+    with pytest.raises(ValueError, match="through LCM every motion starts standing"):
+        EvalTrackingConfig(start="stand", through_lcm=True)

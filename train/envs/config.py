@@ -219,6 +219,12 @@ class TrackingEnvConfig(RgdConfig):
     min_start_frames_left: int = Field(
         10, ge=1, description="Start at least this many frames before a clip's end."
     )
+    start_pose: Literal["reference", "stand"] = Field(
+        "reference",
+        description="Reset state: the reference's (reference-state initialization), or "
+        "standing still at home where the clip starts, facing its heading, as a motion "
+        "starts under rgd serve.",
+    )
     clip_weighting: Literal["duration", "uniform", "failure"] = Field(
         "duration",
         description="How clips are drawn at reset: in proportion to length, uniformly, or "

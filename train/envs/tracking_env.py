@@ -180,6 +180,8 @@ class TrackingEnv:
         self.yaw_ref[i] = self.lib.heading0[clip]
         r = {k: v[0] for k, v in self.ref(0, np.array([i])).items()}
         self._randomize(i)
+        if self.cfg.start_pose == "stand":
+            r = standing_state(r, self.yaw_ref[i])
         q0 = np.clip(r["q"], G1.q_lower, G1.q_upper)
         self.q_des[i] = q0
         self.batch.reset(
@@ -406,3 +408,16 @@ class TrackingEnv:
 
     def close(self) -> None:
         self.batch.close()
+
+
+def standing_state(r: dict[str, np.ndarray], yaw: float) -> dict[str, np.ndarray]:
+    """The robot at rest in the home pose where reference state ``r`` stands, facing
+    ``yaw``: how a motion starts under ``rgd serve`` (from IDLE), not from the clip's own
+    first frame."""
+    half = 0.5 * float(yaw)
+    root = np.array([r["root_pos"][0], r["root_pos"][1], G1.root_height_home])
+    zero3 = np.zeros(3)
+    return {**r, "q": G1.home_q.copy(), "dq": np.zeros_like(r["dq"]), "root_pos": root,
+            "root_quat": np.array([np.cos(half), 0.0, 0.0, np.sin(half)]),
+            "root_lin_vel": zero3, "root_ang_vel": zero3.copy(),
+            "contact": np.ones_like(r["contact"], dtype=bool)}  # fmt: skip

@@ -37,6 +37,12 @@ class EvalTrackingConfig(RgdConfig):
     retarget: Literal["fast", "phc"] = Field(
         "fast", description="Explicit pipeline: retargeting setting (fast or phc)."
     )
+    start: Literal["clip", "stand"] = Field(
+        "clip",
+        description="In-process start: the clip's first frame, or standing still at home "
+        "(the reference then moved to where the robot stands), as every motion starts "
+        "through LCM.",
+    )
     json_path: str | None = Field(None, description="Write the results to this JSON.")
     video_dir: str | None = Field(None, description="MP4s of the best and worst clip here.")
     seed: int = Field(
@@ -57,7 +63,9 @@ class EvalTrackingConfig(RgdConfig):
     def _check(self):
         if self.latents == "encode" and self.autoencoder is None and not self.through_lcm:
             raise ValueError("latents 'encode' needs --autoencoder")
-        return self
+        if self.start == "clip" or not self.through_lcm:
+            return self
+        raise ValueError("--start applies in-process; through LCM every motion starts standing")
 
 
 @register_preset("eval.tracking", "quick")

@@ -20,6 +20,7 @@ from policies.observation import ACTION_DIM, REFERENCE_DIM
 from train.envs.config import TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary
 from train.envs.tracking_env import TrackingEnv
+from train.eval_tracking.report import align_reference
 from train.student.latents import ClipLatents, build_latents
 from train.teacher.evaluate import Act, record_clips
 
@@ -100,6 +101,10 @@ def run_inprocess(
     refs = None
     if art.manifest.student.condition == "reference" and cfg.reference == "pipeline":
         refs = pipeline_references(art, motions, lib, cfg)
-    env_cfg = TrackingEnvConfig(residual=False, seed=cfg.seed)
+    stand = cfg.start == "stand"
+    env_cfg = TrackingEnvConfig(
+        residual=False, seed=cfg.seed, start_pose="stand" if stand else "reference"
+    )
     act = artifact_act(art, latents, refs, steps)
-    return record_clips(act, lib, env_cfg, list(range(lib.num_clips)), cfg.max_envs)
+    rec = record_clips(act, lib, env_cfg, list(range(lib.num_clips)), cfg.max_envs)
+    return {c: align_reference(r) for c, r in rec.items()} if stand else rec
