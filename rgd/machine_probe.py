@@ -111,6 +111,8 @@ class MachineWitness:
         return {"late_wakeups": len(hits), "late_wakeups_with_machine_stall": n}
 
 
+NOISY_STEAL_PCT = 5.0  # CPU steal above this makes a real-time run's figures a busy host's
+
 _CPU_FIELDS = ("user", "nice", "system", "idle", "iowait", "irq", "softirq", "steal")
 
 

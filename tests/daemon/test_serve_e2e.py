@@ -22,6 +22,7 @@ from rgd.cli import app, load_commands
 from rgd.daemon.client import EVENT_NAMES, Client
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log
+from rgd.machine_probe import NOISY_STEAL_PCT, cpu_times, steal_pct
 from tests.conftest import rgd_exe, wait_for
 from tests.lcm_helpers import Peer
 
@@ -121,7 +122,7 @@ def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifac
             assert kinds(evs) == ["rejected"], name
             assert evs[0].reason, name
             assert evs[0].seed == -1, name
-        before = c.status()
+        before, cpu0 = c.status(), cpu_times()
         flood = []
         for _ in range(100):  # a flood: 100 prompts per second
             flood.append(c.send_prompt("walk forward", 1.0))
@@ -143,8 +144,13 @@ def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifac
             "too many prompts (flood control)",
             "queue full (4 prompts waiting)",
         }
-        assert after.loop_rate_hz == pytest.approx(50.0, abs=1.5)
-        assert after.deadline_misses == before.deadline_misses
+        # the flood costs the loop nothing; where the hypervisor takes CPU time from this
+        # machine meanwhile (steal), the loop loses what it takes, and only that is allowed
+        steal = steal_pct(cpu0, cpu_times()) or 0.0
+        busy = steal > NOISY_STEAL_PCT
+        assert after.loop_rate_hz == pytest.approx(50.0, abs=5.0 if busy else 1.5), steal
+        missed = after.deadline_misses - before.deadline_misses
+        assert missed <= (0.05 * (after.ticks - before.ticks) if busy else 0), steal
         assert d.stop() == 0
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rgd.machine_probe import NOISY_STEAL_PCT
 from sim.geometry import quat_mul, rpy
 from train.metrics.tracking import ClipMetrics, clip_metrics, summarize
 
@@ -107,9 +108,6 @@ def table(res: dict, title: str):
     for fam, s in res["families"].items():
         row(fam, s)
     return t
-
-
-NOISY_STEAL_PCT = 5.0  # above this, or with any missed deadline, the host is called busy
 
 
 def host_line(host: dict | None) -> str | None:
