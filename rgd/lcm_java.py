@@ -25,11 +25,16 @@ class JavaToolsError(RuntimeError):
     """What is missing to build or run the Java tools, in one line."""
 
 
-def lcm_share() -> Path:
-    """The ``share/java`` folder of the ``lcm`` wheel (``lcm.jar``, lcm-spy's jars)."""
+def _lcm_prefix() -> Path:
+    """Where the ``lcm`` wheel installs its ``bin/`` and ``share/`` (site-packages)."""
     import lcm
 
-    share = Path(lcm.__file__).resolve().parent.parent / "share" / "java"
+    return Path(lcm.__file__).resolve().parent.parent
+
+
+def lcm_share() -> Path:
+    """The ``share/java`` folder of the ``lcm`` wheel (``lcm.jar``, lcm-spy's jars)."""
+    share = _lcm_prefix() / "share" / "java"
     if not (share / "lcm.jar").is_file():
         raise JavaToolsError(f"lcm.jar not found under {share}: is the lcm wheel installed?")
     return share
@@ -44,9 +49,7 @@ def spy_classpath() -> list[Path]:
 
 def lcm_tool(name: str) -> str:
     """The path of one of the ``lcm`` wheel's tools (``lcm-gen``, ``lcm-spy``, ...)."""
-    import lcm
-
-    exe = Path(lcm.__file__).resolve().parent.parent / "bin" / name
+    exe = _lcm_prefix() / "bin" / name
     if exe.is_file():
         return str(exe)
     found = shutil.which(name)

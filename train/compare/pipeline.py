@@ -50,12 +50,9 @@ def prompts_of(data: str, split: str, n: int) -> list[tuple[str, float]]:
     """(caption, duration) of the first ``n`` clips of ``split``."""
     from sim.g1_motion import G1Motion
     from train.envs.motion_lib import motion_paths
+    from train.student.latents import clip_prompt
 
-    out = []
-    for p in motion_paths(data, split)[:n]:
-        m = G1Motion.load(p)
-        out.append((m.captions[0] if m.captions else m.name.replace("_", " "), m.duration_s))
-    return out
+    return [clip_prompt(G1Motion.load(p)) for p in motion_paths(data, split)[:n]]
 
 
 def time_in_process(

@@ -63,9 +63,9 @@ class EvalTrackingConfig(RgdConfig):
     def _check(self):
         if self.latents == "encode" and self.autoencoder is None and not self.through_lcm:
             raise ValueError("latents 'encode' needs --autoencoder")
-        if self.start == "clip" or not self.through_lcm:
-            return self
-        raise ValueError("--start applies in-process; through LCM every motion starts standing")
+        if self.start == "stand" and self.through_lcm:
+            raise ValueError("--start applies in-process; through LCM every motion starts standing")
+        return self
 
 
 @register_preset("eval.tracking", "quick")

@@ -21,7 +21,7 @@ from train.envs.config import TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary
 from train.envs.tracking_env import TrackingEnv
 from train.eval_tracking.report import align_reference
-from train.student.latents import ClipLatents, build_latents
+from train.student.latents import ClipLatents, build_latents, clip_prompt
 from train.teacher.evaluate import Act, record_clips
 
 
@@ -73,24 +73,18 @@ def clip_latents(art, motions, cfg, data: str) -> ClipLatents | None:
         return build_latents(data, motions, ae, "encode")
     seqs = []
     for k, m in enumerate(motions):
-        text = m.captions[0] if m.captions else m.name.replace("_", " ")
-        seqs.append([np.asarray(art.generator.generate(text, m.duration_s, cfg.seed + k),
-                                np.float32)])  # fmt: skip
+        text, dur = clip_prompt(m)
+        seqs.append([np.asarray(art.generator.generate(text, dur, cfg.seed + k), np.float32)])
     return ClipLatents(seqs, fps=50.0, sources=("generate",))
 
 
-def pipeline_references(art, motions, lib: MotionLibrary, cfg) -> list[np.ndarray]:
+def pipeline_references(art, motions, cfg) -> list[np.ndarray]:
     """The explicit pipeline's reference of every clip, from its caption and duration (the
     prompt ``rgd eval tracking --through-lcm`` sends)."""
     from rgd.daemon.pipeline import PromptPipeline
 
     pipe = PromptPipeline(art, "explicit", cfg.retarget)
-    out = []
-    for k, m in enumerate(motions):
-        text = m.captions[0] if m.captions else m.name.replace("_", " ")
-        rows, _ = pipe.run(text, float(lib.length[k]) / lib.fps, cfg.seed + k)
-        out.append(rows)
-    return out
+    return [pipe.run(*clip_prompt(m), cfg.seed + k)[0] for k, m in enumerate(motions)]
 
 
 def run_inprocess(
@@ -100,7 +94,7 @@ def run_inprocess(
     latents = clip_latents(art, motions, cfg, data)
     refs = None
     if art.manifest.student.condition == "reference" and cfg.reference == "pipeline":
-        refs = pipeline_references(art, motions, lib, cfg)
+        refs = pipeline_references(art, motions, cfg)
     stand = cfg.start == "stand"
     env_cfg = TrackingEnvConfig(
         residual=False, seed=cfg.seed, start_pose="stand" if stand else "reference"

@@ -28,6 +28,7 @@ from rgd.daemon.replay import read_log
 from rgd.machine_probe import cpu_times, steal_pct
 from train.envs.motion_lib import MotionLibrary
 from train.eval_tracking.report import align_reference
+from train.student.latents import clip_prompt
 
 FPS = 50.0
 START_ATTEMPTS = 3  # sessions tried before a clip's run gives up
@@ -139,8 +140,7 @@ def run_through_lcm(
                     echo(f"session {k} did not reach IDLE ({e}); starting another")
                 finally:
                     k += 1
-            text = m.captions[0] if m.captions else m.name.replace("_", " ")
-            dur = float(lib.length[c]) / FPS
+            text, dur = clip_prompt(m)  # as in-process: the same latents
             echo(f"clip {c + 1}/{len(motions)} {m.name}: {text!r} ({dur:.1f} s)")
             pid = sess.d.client.send_prompt(text, dur, seed=cfg.seed + c)
             evs = wait_prompt_end(sess.d.client, pid, dur + cfg.timeout_s)

@@ -121,6 +121,12 @@ def clip_motions(data: str | Path, split: str | None, max_clips: int | None) -> 
     return [m for _, m in select_motions(data, split, max_clips)]
 
 
+def clip_prompt(m: G1Motion) -> tuple[str, float]:
+    """The prompt that drives clip ``m`` in evaluation, as ``rgd prompt "TEXT" --duration
+    S`` would: its first caption (else its name) and its duration [s]."""
+    return (m.captions[0] if m.captions else m.name.replace("_", " ")), m.duration_s
+
+
 def feature_path(data: str | Path, m: G1Motion) -> Path:
     """Where a G1 clip's HumanML3D features are: ``DATA/humanml3d/new_joint_vecs/NAME.npy``,
     else the file its ``meta.source`` names."""
