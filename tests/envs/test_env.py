@@ -59,6 +59,31 @@ def test_stand_start_is_home_at_rest_where_the_clip_starts_facing_its_heading(li
     env.close()
 
 
+def test_stand_start_share_starts_standing_at_the_first_frame(lib):
+    """``stand_start_prob``: that share of drawn resets starts at the clip's first frame,
+    standing at home (as under rgd serve); the others are reference states."""
+    env = make(lib, num_envs=64, stand_start_prob=0.5, seed=3)
+    q, ix = env.batch.gather()["qpos"], env.batch.idx
+    home = np.all(np.abs(q[:, ix.qpos_adr] - G1.home_q) < 1e-12, axis=1)
+    assert 10 < home.sum() < 54  # about half of 64
+    assert np.all(env.frame[home] == 0)
+    assert np.mean(env.frame[~home] > 0) > 0.8  # CAS-drawn frames elsewhere
+    r = env.ref(0)
+    np.testing.assert_allclose(q[~home][:, ix.qpos_adr], r["q"][~home], atol=1e-12)
+    env.close()
+    env = make(lib, num_envs=8, stand_start_prob=1.0)
+    assert np.all(env.frame == 0) and np.abs(env.batch.gather()["qvel"]).max() == 0.0
+    env.close()
+
+
+def test_dagger_passes_its_stand_start_share_to_the_env():
+    from train.student.config import DaggerConfig, StudentTrainConfig
+    from train.student.runner import student_env_config
+
+    cfg = StudentTrainConfig(dagger=DaggerConfig(stand_start_prob=0.3))
+    assert student_env_config(TrackingEnvConfig().model_dump(), cfg).stand_start_prob == 0.3
+
+
 def test_observation_layout_and_student_history(lib):
     env = make(lib, num_envs=2)
     assert env.obs.shape == (2, 5 * 75 + 62 + 69) and env.obs_dim == 506

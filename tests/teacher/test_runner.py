@@ -128,3 +128,14 @@ def test_init_from_starts_with_that_policy_and_fresh_training_state(dataset, tmp
             quick_config(dataset, tmp_path / "bad", init_from=str(tmp_path / "src"), net=net),
             Dist(),
         )
+
+
+def test_slowed_copies_join_the_training_clips_and_are_trained_on(dataset, tmp_path):
+    kw = {"stage1_iters": 1, "stage2_iters": 0, "eval_every": 0, "save_every": 100}
+    sc = {"speeds": (0.5,), "families": ("squat",)}
+    tr = TeacherTrainer(quick_config(dataset, tmp_path, **kw, slow_copies=sc), Dist())
+    names = tr.lib_all.names
+    assert names[-1] == "squat@0.5x" and len(names) == 4
+    assert tr.lib_all.length[-1] == 2 * (tr.lib_all.length[names.index("squat")] - 1) + 1
+    tr.iterate()
+    tr.close()

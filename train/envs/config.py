@@ -225,6 +225,14 @@ class TrackingEnvConfig(RgdConfig):
         "standing still at home where the clip starts, facing its heading, as a motion "
         "starts under rgd serve.",
     )
+    stand_start_prob: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="Share of resets (when start_pose=reference) that start at the clip's "
+        "first frame standing still at home, as under rgd serve, instead of a CAS-drawn "
+        "reference state [-].",
+    )
     clip_weighting: Literal["duration", "uniform", "failure"] = Field(
         "duration",
         description="How clips are drawn at reset: in proportion to length, uniformly, or "

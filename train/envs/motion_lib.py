@@ -71,6 +71,46 @@ def select_motions(
     return pairs[:max_clips]
 
 
+def time_scaled(m: G1Motion, speed: float) -> G1Motion:
+    """``m`` played at ``speed`` (0.5: half as fast, twice as long), resampled at its own fps:
+    positions interpolated, quaternions normalized-lerped on the short arc, joint velocities
+    scaled, contacts from the nearest frame. An easier copy of a hard clip (a slowed step
+    gives the policy time to shift its weight before the foot lifts)."""
+    if not 0.0 < speed <= 1.0:
+        raise ValueError(f"{m.name}: speed {speed} outside (0, 1]")
+    t = m.num_frames
+    u = np.arange(round((t - 1) / speed) + 1) * speed  # source frame of each new frame
+    u = np.minimum(u, t - 1)
+    i0 = np.minimum(np.floor(u).astype(int), t - 2) if t > 1 else np.zeros(len(u), int)
+    i1, w = np.minimum(i0 + 1, t - 1), u - i0
+    lerp = lambda x: x[i0] + (x[i1] - x[i0]) * w.reshape(-1, *([1] * (x.ndim - 1)))  # noqa: E731
+    q0, q1 = m.root_quat[i0], m.root_quat[i1]
+    q1 = np.where((q0 * q1).sum(1, keepdims=True) < 0.0, -q1, q1)
+    quat = q0 + (q1 - q0) * w[:, None]
+    return G1Motion(
+        root_pos=lerp(m.root_pos), root_quat=quat / np.linalg.norm(quat, axis=1, keepdims=True),
+        joint_pos=lerp(m.joint_pos), joint_vel=lerp(m.joint_vel) * speed,
+        keybody_pos=lerp(m.keybody_pos), foot_contact=m.foot_contact[np.rint(u).astype(int)],
+        fps=m.fps, name=f"{m.name}@{speed:g}x", captions=list(m.captions),
+        meta={**m.meta, "family": motion_family(m), "speed": speed},
+    )  # fmt: skip
+
+
+def with_slowed_copies(
+    motions: list[G1Motion], speeds: tuple[float, ...], families: tuple[str, ...]
+) -> list[G1Motion]:
+    """``motions`` followed by a copy of each clip of ``families`` at each of ``speeds``;
+    ``MotionFileError`` when there is something to slow down but no clip of those families."""
+    if not speeds:
+        return motions
+    chosen = [m for m in motions if motion_family(m) in set(families)]
+    if not chosen:
+        present = sorted({motion_family(m) for m in motions})
+        raise MotionFileError(f"no clips of the families {list(families)} to slow down "
+                              f"(families present: {', '.join(present)})")  # fmt: skip
+    return motions + [time_scaled(m, s) for s in speeds for m in chosen]
+
+
 @dataclass
 class MotionLibrary:
     """All clips concatenated: per-frame arrays of length F and per-clip offsets."""

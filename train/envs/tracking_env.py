@@ -174,13 +174,23 @@ class TrackingEnv:
             b.reset_friction(i)
         b.kp_scale[i] = self.kp_scale[i]
 
+    def _stands(self) -> bool:
+        """Whether the next reset starts standing at home (start_pose, or a drawn share)."""
+        if self.cfg.start_pose == "stand":
+            return True
+        p = self.cfg.stand_start_prob
+        return self.fixed_starts is None and p > 0.0 and bool(self.rng.random() < p)
+
     def _reset_one(self, i: int) -> None:
         clip, frame = self._draw_start(i)
+        stand = self._stands()
+        if stand and self.fixed_starts is None:
+            frame = 0  # a motion under rgd serve starts at its first frame
         self.clip[i], self.frame[i], self.steps[i] = clip, frame, 0
         self.yaw_ref[i] = self.lib.heading0[clip]
         r = {k: v[0] for k, v in self.ref(0, np.array([i])).items()}
         self._randomize(i)
-        if self.cfg.start_pose == "stand":
+        if stand:
             r = standing_state(r, self.yaw_ref[i])
         q0 = np.clip(r["q"], G1.q_lower, G1.q_upper)
         self.q_des[i] = q0

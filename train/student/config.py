@@ -61,6 +61,14 @@ class DaggerConfig(RgdConfig):
         "settle phase does: the teacher labels holding the last frame, the latent student sees "
         "the idle prompt's latent (settle_latent=idle). 0: episodes end with the clip.",
     )
+    stand_start_prob: float = Field(
+        0.0,
+        ge=0.0,
+        le=1.0,
+        description="Share of episodes that start at the clip's first frame from a robot "
+        "standing still at home, as every motion starts under rgd serve (the rest: a "
+        "reference state drawn by CAS) [-].",
+    )
 
 
 class StudentTrainConfig(RgdConfig):

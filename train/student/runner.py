@@ -62,6 +62,7 @@ def student_env_config(teacher_env: dict, cfg: StudentTrainConfig) -> TrackingEn
     student run's env count, seed, fixed termination and randomization switch."""
     fields = {**teacher_env, "num_envs": cfg.num_envs, "nthread": cfg.nthread, "seed": cfg.seed}
     fields["hold_s"] = cfg.dagger.settle_s
+    fields["stand_start_prob"] = cfg.dagger.stand_start_prob
     thr = cfg.dagger.termination_m
     fields["termination"] = TerminationConfig(start_m=thr, end_m=thr, schedule="fixed").model_dump()
     fields["assist"] = AssistConfig().model_dump()  # the student learns what it will meet: none

@@ -14,7 +14,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -71,6 +71,20 @@ class FilterConfig(RgdConfig):
     threshold: float = Field(0.6, gt=0.0, description="Drop clips with e above this.")
 
 
+GAIT_FAMILIES = ("walk_forward", "walk_backward", "walk_circle", "sidestep", "march", "run")
+
+
+class SlowCopiesConfig(RgdConfig):
+    """Easier copies of hard clips in the training set: each clip of ``families`` added
+    again at each playback speed (a slowed gait steps at the same height, over more time).
+    Evaluation tracks the clips as recorded."""
+
+    speeds: tuple[Annotated[float, Field(gt=0.0, lt=1.0)], ...] = Field(
+        (), description="Playback speeds of the added copies, each in (0, 1); empty: no copies."
+    )
+    families: tuple[str, ...] = Field(GAIT_FAMILIES, description="Families that get copies.")
+
+
 class TeacherTrainConfig(RgdConfig):
     """``rgd train teacher``: a first policy on all clips, the error-based filter, then the
     general teacher on the kept clips (warm-started from the first)."""
@@ -81,6 +95,9 @@ class TeacherTrainConfig(RgdConfig):
     eval_split: str = Field("test", description="Held-out split for evaluation.")
     max_clips: int | None = Field(None, ge=1, description="Use at most this many clips.")
     exclude_families: ExcludeFamilies = ()
+    slow_copies: SlowCopiesConfig = Field(
+        default_factory=SlowCopiesConfig, description="Slowed copies of the gait clips."
+    )
     env: TrackingEnvConfig = Field(default_factory=TrackingEnvConfig, description="Env.")
     net: TeacherConfig = Field(
         default_factory=lambda: TeacherConfig(critic_extra_dim=CRITIC_EXTRA_DIM),

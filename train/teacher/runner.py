@@ -24,7 +24,7 @@ from torch.distributions import Normal
 
 from policies.teacher import TeacherActorCritic
 from train.envs.config import REWARD_TERMS
-from train.envs.motion_lib import MotionLibrary
+from train.envs.motion_lib import MotionLibrary, select_motions, with_slowed_copies
 from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
 from train.metrics.tracking import summarize
 from train.teacher import checkpoint as ck
@@ -76,8 +76,10 @@ class TeacherTrainer:
         self.run_dir = Path(cfg.out)
         self.ckpt_dir = self.run_dir / "checkpoints"
         torch.set_num_threads(cfg.torch_threads)
-        self.lib_all = MotionLibrary.from_dir(
-            cfg.data, cfg.train_split, cfg.max_clips, cfg.exclude_families
+        motions = select_motions(cfg.data, cfg.train_split, cfg.max_clips, cfg.exclude_families)
+        sc = cfg.slow_copies
+        self.lib_all = MotionLibrary.from_motions(
+            with_slowed_copies([m for _, m in motions], sc.speeds, sc.families)
         )
         self.lib_eval = self._eval_library()
         torch.manual_seed(cfg.seed)
