@@ -64,6 +64,7 @@ def tracking_cmd(
     start: Annotated[str | None, typer.Option(help=_H("start"))] = None,
     preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
     seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
+    sim_seed: Annotated[int | None, typer.Option(help=_H("sim_seed"))] = None,
     gantry: Annotated[bool, typer.Option("--gantry", help=_H("gantry"))] = False,
     lcm_url: Annotated[str | None, typer.Option(help=_H("lcm_url"))] = None,
     log_dir: Annotated[str | None, typer.Option(help=_H("log_dir"))] = None,
@@ -78,7 +79,7 @@ def tracking_cmd(
     over = {"artifacts": artifacts, "data": data, "split": split, "through_lcm": through_lcm,
             "clips": clips, "json_path": json_path, "video_dir": video_dir, "latents": latents,
             "autoencoder": autoencoder, "reference": reference, "retarget": retarget,
-            "seed": seed, "gantry": gantry or None, "start": start,
+            "seed": seed, "sim_seed": sim_seed, "gantry": gantry or None, "start": start,
             "lcm_url": lcm_url, "log_dir": log_dir}  # fmt: skip
     cfg = _config("eval.tracking", preset, over)
     from train.eval_tracking.runner import run_eval_tracking

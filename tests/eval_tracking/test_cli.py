@@ -118,3 +118,28 @@ def test_stand_start_in_process_begins_at_home_with_the_reference_moved_there(
         np.testing.assert_allclose(r["root_ref"][0, :2], r["root"][0, :2], atol=1e-9)
     with pytest.raises(ValueError, match="through LCM every motion starts standing"):
         EvalTrackingConfig(start="stand", through_lcm=True)
+
+
+def test_sim_seed_changes_the_latency_draws_not_the_motion(quick_artifacts, eval_data):
+    """``sim_seed``: other latency draws in-process (the robot's path changes), the same
+    generated motion (the reference it is measured against stays); default: ``seed``."""
+    from policies.artifact import load_artifact
+    from train.envs.motion_lib import MotionLibrary
+    from train.eval_tracking.config import EvalTrackingConfig
+    from train.eval_tracking.inprocess import run_inprocess
+    from train.student.latents import clip_motions
+
+    lib = MotionLibrary.from_dir(str(eval_data), "test", None)
+    motions = clip_motions(str(eval_data), "test", None)
+    art = load_artifact(quick_artifacts)
+
+    def run(**kw):
+        cfg = EvalTrackingConfig(artifacts=quick_artifacts, data=str(eval_data), **kw)
+        return run_inprocess(art, lib, motions, cfg, str(eval_data))[0]
+
+    base, same, other = run(), run(sim_seed=0), run(sim_seed=5)
+    np.testing.assert_array_equal(base["q"], same["q"])
+    np.testing.assert_array_equal(base["q_ref"], other["q_ref"])
+    assert not np.allclose(base["q"], other["q"])
+    with pytest.raises(ValueError, match="rgd sim draws live"):
+        EvalTrackingConfig(sim_seed=1, through_lcm=True)

@@ -51,6 +51,13 @@ class EvalTrackingConfig(RgdConfig):
         description="Generation seed: clip k is generated at seed + k, in-process and "
         "through LCM (its prompt carries the seed), so both see the same motion.",
     )
+    sim_seed: int | None = Field(
+        None,
+        ge=0,
+        description="In-process: seed of the simulator's own draws (each command's latency), "
+        "apart from the generation seed; default: --seed. Other values show which clips sit "
+        "at the edge, as the live draws through LCM do.",
+    )
     max_envs: int = Field(64, ge=1, le=4096, description="In-process: envs per wave.")
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (through-LCM).")
     gantry: bool = Field(False, description="Through-LCM: hang the robot on the gantry.")
@@ -65,6 +72,8 @@ class EvalTrackingConfig(RgdConfig):
             raise ValueError("latents 'encode' needs --autoencoder")
         if self.start == "stand" and self.through_lcm:
             raise ValueError("--start applies in-process; through LCM every motion starts standing")
+        if self.sim_seed is not None and self.through_lcm:
+            raise ValueError("--sim-seed applies in-process; through LCM rgd sim draws live")
         return self
 
 

@@ -97,7 +97,9 @@ def run_inprocess(
         refs = pipeline_references(art, motions, cfg)
     stand = cfg.start == "stand"
     env_cfg = TrackingEnvConfig(
-        residual=False, seed=cfg.seed, start_pose="stand" if stand else "reference"
+        residual=False,
+        seed=cfg.seed if cfg.sim_seed is None else cfg.sim_seed,
+        start_pose="stand" if stand else "reference",
     )
     act = artifact_act(art, latents, refs, steps)
     rec = record_clips(act, lib, env_cfg, list(range(lib.num_clips)), cfg.max_envs)
