@@ -12,6 +12,7 @@ from typing import Annotated
 import typer
 
 from rgd.cli.app import app, fail, options
+from sim.retarget.config import RetargetConfig
 from train.data.build import DataBuildConfig, DataImportConfig, DataShowConfig
 from train.retarget.config import ProcessConfig
 
@@ -34,6 +35,7 @@ _B, _I, _P, _S = (
 )
 WorkersOpt = Annotated[int, typer.Option(help=_P("workers"))]
 SettingOpt = Annotated[str, typer.Option(help=_P("setting"))]
+BalanceOpt = Annotated[str | None, typer.Option(help=RetargetConfig.help("balance"))]
 MaxOpt = Annotated[int | None, typer.Option(help=_P("max_clips"))]
 QuietOpt = Annotated[bool, typer.Option("--quiet", help="No progress bars.")]
 
@@ -62,9 +64,14 @@ class RichProgress:
         self.bars.stop()
 
 
-def _process(base: ProcessConfig, workers: int, setting: str, max_clips: int | None):
+def _process(
+    base: ProcessConfig, workers: int, setting: str, max_clips: int | None, balance: str | None
+):
+    fields = base.model_dump()
+    if balance is not None:
+        fields["retarget"] = {**fields["retarget"], "balance": balance}
     return ProcessConfig.model_validate(
-        {**base.model_dump(), "workers": workers, "setting": setting, "max_clips": max_clips}
+        {**fields, "workers": workers, "setting": setting, "max_clips": max_clips}
     )
 
 
@@ -99,6 +106,7 @@ def build_cmd(
     seed: Annotated[int | None, typer.Option(help=_B("seed"))] = None,
     workers: WorkersOpt = 2,
     setting: SettingOpt = "fast",
+    balance: BalanceOpt = None,
     max_clips: MaxOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
@@ -112,14 +120,14 @@ def build_cmd(
         base = get_preset("data", preset)
         cfg = DataBuildConfig.model_validate({
             **base.model_dump(), "out": out or base.out, "seed": seed,
-            "process": _process(base.process, workers, setting, max_clips).model_dump(),
+            "process": _process(base.process, workers, setting, max_clips, balance).model_dump(),
         })  # fmt: skip
     except (KeyError, ValidationError) as e:
         fail(f"invalid build options: {e}")
     _summary(_run(run_data_build, cfg, quiet), cfg.out)
 
 
-def _import(kind: str, source: str, out: str | None, workers, setting, max_clips, quiet, **kw):
+def _import(kind, source, out, workers, setting, max_clips, quiet, balance=None, **kw):
     from pydantic import ValidationError
 
     from train.data.build import run_data_import
@@ -127,7 +135,7 @@ def _import(kind: str, source: str, out: str | None, workers, setting, max_clips
     try:
         cfg = DataImportConfig(
             kind=kind, source=source, out=out or f"data/import-{kind}",
-            process=_process(ProcessConfig(), workers, setting, max_clips), **kw,
+            process=_process(ProcessConfig(), workers, setting, max_clips, balance), **kw,
         )  # fmt: skip
     except ValidationError as e:
         fail(f"invalid import options: {e}")
@@ -143,11 +151,12 @@ def import_humanml3d(
     out: OutOpt = None,
     workers: WorkersOpt = 2,
     setting: SettingOpt = "fast",
+    balance: BalanceOpt = None,
     max_clips: MaxOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Retarget and filter a HumanML3D copy (read in place, never modified)."""
-    _import("humanml3d", path, out, workers, setting, max_clips, quiet)
+    _import("humanml3d", path, out, workers, setting, max_clips, quiet, balance)
 
 
 @import_app.command("motionmillion")

@@ -9,6 +9,7 @@ import numpy as np
 
 from sim.g1_motion import G1_MOTION_FPS, G1Motion
 from sim.retarget import human as hu
+from sim.retarget.balance import balance_steps
 from sim.retarget.config import RetargetConfig
 from sim.retarget.model import Kinematics
 from sim.retarget.post import finish
@@ -36,7 +37,8 @@ def prepare(joints: np.ndarray, fps: float, cfg: RetargetConfig) -> Targets:
     contact = hu.foot_contacts(
         j, G1_MOTION_FPS, cfg.contact_speed, cfg.contact_height, cfg.min_contact_frames
     )
-    return scale_to_g1(j, contact, G1_MOTION_FPS)
+    tg = scale_to_g1(j, contact, G1_MOTION_FPS)
+    return balance_steps(tg) if cfg.balance == "lipm" else tg
 
 
 def _fast(tg: Targets, cfg: RetargetConfig):

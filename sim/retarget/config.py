@@ -24,6 +24,13 @@ class RetargetConfig(RgdConfig):
     min_contact_frames: int = Field(
         3, ge=1, le=50, description="Contact runs shorter than this are swing [frames @ 50 Hz]."
     )
+    balance: Literal["none", "lipm"] = Field(
+        "none",
+        description="Balance of steps: none (the scaled human pelvis path), or lipm (the "
+        "pelvis moved onto the linear inverted pendulum whose zero-moment point follows the "
+        "stance foot, so the G1 shifts its weight before a foot lifts; see "
+        "sim.retarget.balance).",
+    )
     ik_iters_first: int = Field(
         40, ge=1, le=500, description="fast: IK iterations on the first frame (cold start)."
     )

@@ -117,11 +117,13 @@ def test_cli_import_humanml3d_and_show(built, tmp_path):
     out = tmp_path / "imp"
     r = subprocess.run(
         [*rgd_exe(), "data", "import", "humanml3d", str(hml), "--out", str(out),
-         "--workers", "1", "--max-clips", "3", "--quiet"],
+         "--workers", "1", "--max-clips", "3", "--balance", "lipm", "--quiet"],
         capture_output=True, text=True,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert "kept" in r.stdout and (out / "CARD.md").is_file() and (out / "config.json").is_file()
+    saved = json.loads((out / "config.json").read_text())
+    assert saved["process"]["retarget"]["balance"] == "lipm"  # the resolved config says so
     video = tmp_path / "arm.mp4"
     r = subprocess.run(
         [*rgd_exe(), "data", "show", "arm", "--data", str(out), "--out", str(video),
