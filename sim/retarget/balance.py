@@ -31,7 +31,7 @@ def single_supports(contact: np.ndarray) -> np.ndarray:
 def step_window(contact: np.ndarray, fps: float) -> np.ndarray:
     """(T,) 1 from the first to the last single-support frame, falling linearly to 0 over
     ``RAMP_S`` on either side: where the balance shift applies (a bow or a squat in the same
-    clip keeps its own pelvis)."""
+    clip keeps its own pelvis). Needs a single support (``zmp_reference`` not None)."""
     single, t = single_supports(contact), np.arange(len(contact))
     ramp = max(1.0, RAMP_S * fps)
     gap = np.maximum(single[0] - t, t - single[-1])
@@ -79,11 +79,10 @@ def balance_steps(tg: Targets) -> Targets:
     c = lipm_com(p, tg.fps, omega)
     shift = np.zeros((tg.num_frames, 3))
     shift[:, :2] = (c - tg.pelvis_pos[:, :2]) * step_window(tg.contact, tg.fps)[:, None]
-    d = np.linalg.norm(shift, axis=1)
     body = shift[:, None]
     return replace(
         tg,
         pelvis_pos=tg.pelvis_pos + shift, hip=tg.hip + body, knee=tg.knee + 0.5 * body,
         shoulder=tg.shoulder + body, elbow=tg.elbow + body, hand=tg.hand + body,
-        scale={**tg.scale, "balance_shift_max": float(np.abs(d).max())},
+        scale={**tg.scale, "balance_shift_max": float(np.linalg.norm(shift, axis=1).max())},
     )  # fmt: skip

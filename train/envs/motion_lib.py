@@ -74,8 +74,8 @@ def select_motions(
 def time_scaled(m: G1Motion, speed: float) -> G1Motion:
     """``m`` played at ``speed`` (0.5: half as fast, twice as long), resampled at its own fps:
     positions interpolated, quaternions normalized-lerped on the short arc, joint velocities
-    scaled, contacts from the nearest frame. An easier copy of a hard clip (a slowed step
-    gives the policy time to shift its weight before the foot lifts)."""
+    scaled, contacts from the nearest frame. A slower copy of a hard clip; it is easier only
+    if the clip is balanced (a slowed unbalanced step holds its single support longer)."""
     if not 0.0 < speed <= 1.0:
         raise ValueError(f"{m.name}: speed {speed} outside (0, 1]")
     t = m.num_frames

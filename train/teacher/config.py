@@ -75,9 +75,10 @@ GAIT_FAMILIES = ("walk_forward", "walk_backward", "walk_circle", "sidestep", "ma
 
 
 class SlowCopiesConfig(RgdConfig):
-    """Easier copies of hard clips in the training set: each clip of ``families`` added
-    again at each playback speed (a slowed gait steps at the same height, over more time).
-    Evaluation tracks the clips as recorded."""
+    """Slowed copies of hard clips in the training set: each clip of ``families`` added
+    again at each playback speed (a slowed gait steps at the same height, over more time;
+    T14 ran it on unbalanced references only, without a result). Evaluation tracks the
+    clips as recorded."""
 
     speeds: tuple[Annotated[float, Field(gt=0.0, lt=1.0)], ...] = Field(
         (), description="Playback speeds of the added copies, each in (0, 1); empty: no copies."
