@@ -292,23 +292,27 @@ def test_pushes_change_the_root_velocity_by_at_most_the_push(lib):
 def test_anchor_body_frame_pays_posture_after_a_drift(lib):
     """The same shove (the robot slides off the reference, and tips a little): the
     world-frame key-point reward drops with the drift, the anchor-frame one loses under a
-    third of that (what it still loses is the posture)."""
-    paid = {}
+    third of that (what it still loses is the posture). The pelvis-over-feet term reads the
+    pelvis against the feet, so the shove (the pelvis pushed off its place between them)
+    costs the same in both frames (a 0.3 m kernel keeps it off zero)."""
+    paid, shift = {}, {}
     for frame in ("world", "anchor"):
-        env = make(lib, num_envs=1, rewards=RewardConfig(body_frame=frame))
+        env = make(lib, num_envs=1, rewards=RewardConfig(body_frame=frame, sigma_pelvis_feet=0.3))
         env.set_fixed_starts([(0, 0)])
         env.reset()
         env.batch.push(0, np.array([1.0, 0.0, 0.0]))
         try:
-            terms = [env.step(np.zeros((1, 23))).terms["keypoint_pos"][0] for _ in range(6)]
+            steps = [env.step(np.zeros((1, 23))).terms for _ in range(6)]
             drift = np.linalg.norm(
                 env.batch.gather()["qpos"][0, :2] - env.ref(0)["root_pos"][0, :2]
             )
         finally:
             env.close()
-        paid[frame] = terms[-1]
+        paid[frame] = steps[-1]["keypoint_pos"][0]
+        shift[frame] = steps[-1]["pelvis_over_feet"][0]
     assert drift > 0.1
     assert 1.0 - paid["anchor"] < (1.0 - paid["world"]) / 3.0
+    assert shift["world"] < 0.9 and shift["anchor"] == pytest.approx(shift["world"], abs=0.02)
 
 
 def test_a_recorded_clip_ends_on_its_last_frame_not_on_the_next_reset(lib):

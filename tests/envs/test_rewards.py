@@ -40,6 +40,7 @@ def state() -> rw.RewardInputs:
     return rw.RewardInputs(
         root_lin_vel=np.array([[1.0, 0.0, 0.0]]), ref_root_lin_vel=np.array([[0.5, 0.5, 0.0]]),
         root_ang_vel=np.array([[0.0, 0.0, 1.0]]), ref_root_ang_vel=np.zeros((1, 3)),
+        root_pos=np.array([[0.0, 0.05, 0.75]]), ref_root_pos=np.array([[0.0, 0.0, 0.8]]),
         keybody_pos=kp[None], ref_keybody_pos=ref_kp[None],
         q=q[None], dq=dq[None], dq_prev=np.zeros((1, 23)), ref_q=ref_q[None],
         ref_dq=np.zeros((1, 23)), tau=tau[None], action=act[None],
@@ -66,6 +67,9 @@ HAND = {
     "keypoint_pos": math.exp(-(0.26 / 12) / 0.09),
     # feet (bodies 2 and 5): (0.01 + 0) / 2; sigma 0.2
     "feet_pos": math.exp(-(0.005) / 0.04),
+    # pelvis 5 cm left (and 5 cm lower: not counted); left foot 10 cm forward, right on its
+    # reference: d - d^ = (-0.1, 0.05) and (0, 0.05); mean (0.0125 + 0.0025) / 2; sigma 0.05
+    "pelvis_over_feet": math.exp(-0.0075 / 0.0025),
     # mean over 23 joints: (0.04 + 0.01) / 23; sigma 0.3
     "joint_pos": math.exp(-(0.05 / 23) / 0.09),
     # (1^2) / 23; sigma 2
@@ -132,10 +136,11 @@ def test_perfect_tracking_scores_one():
     x.q[:] = x.ref_q
     x.dq[:] = 0
     x.keybody_pos[:] = x.ref_keybody_pos
+    x.root_pos[:] = x.ref_root_pos
     x.root_lin_vel[:] = x.ref_root_lin_vel
     x.root_ang_vel[:] = x.ref_root_ang_vel
     for k in ("root_vel", "root_vel_dir", "root_ang_vel", "keypoint_pos", "feet_pos",
-              "joint_pos", "joint_vel"):  # fmt: skip
+              "pelvis_over_feet", "joint_pos", "joint_vel"):  # fmt: skip
         assert rw.TERMS[k](x, C)[0] == pytest.approx(1.0)
 
 
@@ -171,6 +176,20 @@ def test_anchor_frame_forgives_drift_but_not_posture_or_height():
     low_args = (np.array([ref_pos]), ref_quat[None], np.array([low_pos]), moved_quat[None])
     err = np.linalg.norm(low - rw.anchor_aligned(ref, *low_args), axis=-1)
     np.testing.assert_allclose(err, 0.1, atol=1e-9)
+
+
+def test_pelvis_over_feet_pays_the_weight_shift_not_a_drift():
+    """A whole body 0.3 m from its reference scores 1; a pelvis 5 cm off its place between
+    the feet scores exp(-1), where the key-point kernel still pays 97 %."""
+    x = state()
+    x.keybody_pos[:] = x.ref_keybody_pos + np.array([0.3, -0.2, 0.0])
+    x.root_pos[:] = x.ref_root_pos + np.array([0.3, -0.2, 0.0])
+    assert rw.pelvis_over_feet(x, C)[0] == pytest.approx(1.0)
+    x.keybody_pos[:] = x.ref_keybody_pos
+    x.root_pos[:] = x.ref_root_pos + np.array([0.0, 0.05, 0.0])
+    assert rw.pelvis_over_feet(x, C)[0] == pytest.approx(math.exp(-1.0))
+    x.keybody_pos[:] = x.ref_keybody_pos + np.array([0.0, 0.05, 0.0])  # every body 5 cm off
+    assert rw.keypoint_pos(x, C)[0] > 0.97
 
 
 def rw_quat(yaw: float, tilt: float = 0.0) -> np.ndarray:

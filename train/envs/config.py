@@ -134,6 +134,11 @@ class RewardConfig(RgdConfig):
     root_ang_vel: float = Field(1.0, description="Weight: root angular velocity tracking.")
     keypoint_pos: float = Field(10.0, description="Weight: key-body position tracking.")
     feet_pos: float = Field(12.0, description="Weight: feet position tracking.")
+    pelvis_over_feet: float = Field(
+        0.0,
+        description="Weight: the pelvis's place between the feet, against the reference's "
+        "(the weight shift of a step; 0: off).",
+    )
     joint_pos: float = Field(6.0, description="Weight: joint position tracking.")
     joint_vel: float = Field(6.0, description="Weight: joint velocity tracking.")
     joint_limits: float = Field(-10.0, description="Weight: soft joint-limit violation.")
@@ -157,6 +162,7 @@ class RewardConfig(RgdConfig):
     sigma_ang_vel: float = Field(1.0, gt=0.0, description="Angular velocity kernel [rad/s].")
     sigma_keypoint: float = Field(0.3, gt=0.0, description="Key-body kernel [m].")
     sigma_feet: float = Field(0.2, gt=0.0, description="Feet kernel [m].")
+    sigma_pelvis_feet: float = Field(0.05, gt=0.0, description="Pelvis-over-feet kernel [m].")
     sigma_joint_pos: float = Field(0.3, gt=0.0, description="Joint position kernel [rad].")
     sigma_joint_vel: float = Field(2.0, gt=0.0, description="Joint velocity kernel [rad/s].")
     soft_limit: float = Field(0.95, gt=0.0, le=1.0, description="Soft joint range [share].")
@@ -180,10 +186,10 @@ class RewardConfig(RgdConfig):
 
 
 REWARD_TERMS: tuple[str, ...] = (
-    "root_vel", "root_vel_dir", "root_ang_vel", "keypoint_pos", "feet_pos", "joint_pos",
-    "joint_vel", "joint_limits", "torque_limits", "termination", "dof_acc", "dof_error",
-    "action_rate", "feet_air_time", "feet_contact", "feet_contact_force", "stumble", "waist_error",
-    "ankle_action",
+    "root_vel", "root_vel_dir", "root_ang_vel", "keypoint_pos", "feet_pos", "pelvis_over_feet",
+    "joint_pos", "joint_vel", "joint_limits", "torque_limits", "termination", "dof_acc",
+    "dof_error", "action_rate", "feet_air_time", "feet_contact", "feet_contact_force", "stumble",
+    "waist_error", "ankle_action",
 )  # fmt: skip
 
 

@@ -14,6 +14,10 @@ Tracking (positive weights, each in [0, 1]):
   keypoint_pos   K(mean_k |p_k - p^_k|^2, sigma_keypoint)   12 key bodies, world (or with
                   p^ from ``anchor_aligned``: ``RewardConfig.body_frame``)
   feet_pos       K(mean_f |p_f - p^_f|^2, sigma_feet)       the two ankle-roll links, as above
+  pelvis_over_feet  K(mean_f |d_f - d^_f|^2, sigma_pelvis_feet)   d_f = (pelvis - foot_f)_xy:
+                  where the weight sits between the feet, against the reference's; blind to
+                  a drift of the whole body, so a weight shift of a few cm is paid for
+                  (off by default, weight 0)
   joint_pos      K(mean_j (q_j - q^_j)^2, sigma_joint_pos)
   joint_vel      K(mean_j (dq_j - dq^_j)^2, sigma_joint_vel)
   feet_air_time  g * sum_f (t_air_f - air_time_target) * touchdown_f   (legged_gym), gated
@@ -60,6 +64,8 @@ class RewardInputs:
     ref_root_lin_vel: np.ndarray
     root_ang_vel: np.ndarray  # (N, 3) pelvis frame
     ref_root_ang_vel: np.ndarray
+    root_pos: np.ndarray  # (N, 3) pelvis, world
+    ref_root_pos: np.ndarray
     keybody_pos: np.ndarray  # (N, 12, 3) world
     ref_keybody_pos: np.ndarray
     q: np.ndarray  # (N, 23)
@@ -128,6 +134,13 @@ def feet_pos(x: RewardInputs, c: RewardConfig) -> np.ndarray:
     f = list(FEET)
     e = ((x.keybody_pos[:, f] - x.ref_keybody_pos[:, f]) ** 2).sum(-1).mean(1)
     return _k(e, c.sigma_feet)
+
+
+def pelvis_over_feet(x: RewardInputs, c: RewardConfig) -> np.ndarray:
+    f = list(FEET)
+    d = x.root_pos[:, None, :2] - x.keybody_pos[:, f, :2]
+    d_ref = x.ref_root_pos[:, None, :2] - x.ref_keybody_pos[:, f, :2]
+    return _k(((d - d_ref) ** 2).sum(-1).mean(1), c.sigma_pelvis_feet)
 
 
 def joint_pos(x: RewardInputs, c: RewardConfig) -> np.ndarray:

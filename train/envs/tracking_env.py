@@ -323,6 +323,12 @@ class TrackingEnv:
             r["keybody"], r["root_pos"], r["root_quat"], qpos[:, 0:3], qpos[:, 3:7]
         )
 
+    def _reward_root(self, qpos: np.ndarray, r: dict) -> np.ndarray:
+        """The reference pelvis in the frame of ``_reward_bodies`` (anchor: on the robot's)."""
+        if self.cfg.rewards.body_frame == "world":
+            return r["root_pos"]
+        return np.concatenate([qpos[:, 0:2], r["root_pos"][:, 2:3]], axis=1)
+
     def _after_step(self, s: dict) -> StepResult:
         ix, n = self.batch.idx, self.n
         q, dq = s["qpos"][:, ix.qpos_adr], s["qvel"][:, ix.dof_adr]
@@ -337,6 +343,7 @@ class TrackingEnv:
         x = rw.RewardInputs(
             root_lin_vel=s["qvel"][:, 0:3], ref_root_lin_vel=r["root_lin_vel"],
             root_ang_vel=s["qvel"][:, 3:6], ref_root_ang_vel=r["root_ang_vel"],
+            root_pos=s["qpos"][:, 0:3], ref_root_pos=self._reward_root(s["qpos"], r),
             keybody_pos=s["keybody_pos"], ref_keybody_pos=self._reward_bodies(s["qpos"], r),
             q=q, dq=dq, dq_prev=self.dq_prev, ref_q=r["q"], ref_dq=r["dq"], tau=s["tau"],
             action=self.raw_action, action_prev=self.raw_prev, foot_force=s["foot_force"],
