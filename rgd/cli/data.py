@@ -165,11 +165,12 @@ def import_motionmillion(
     out: OutOpt = None,
     workers: WorkersOpt = 2,
     setting: SettingOpt = "fast",
+    balance: BalanceOpt = None,
     max_clips: MaxOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Convert MotionMillion to HumanML3D format, then retarget and filter it."""
-    _import("motionmillion", path, out, workers, setting, max_clips, quiet)
+    _import("motionmillion", path, out, workers, setting, max_clips, quiet, balance)
 
 
 @import_app.command("bvh")
@@ -180,11 +181,15 @@ def import_bvh(
     out: OutOpt = None,
     workers: WorkersOpt = 2,
     setting: SettingOpt = "fast",
+    balance: BalanceOpt = None,
     max_clips: MaxOpt = None,
     quiet: QuietOpt = False,
 ) -> None:
     """Import BVH motion capture (to HumanML3D format), then retarget and filter it."""
-    _import("bvh", path, out, workers, setting, max_clips, quiet, labels=labels, mapping=mapping)
+    _import(
+        "bvh", path, out, workers, setting, max_clips, quiet, balance, labels=labels,
+        mapping=mapping,
+    )  # fmt: skip
 
 
 @data_app.command("show")

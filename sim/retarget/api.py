@@ -38,7 +38,7 @@ def prepare(joints: np.ndarray, fps: float, cfg: RetargetConfig) -> Targets:
         j, G1_MOTION_FPS, cfg.contact_speed, cfg.contact_height, cfg.min_contact_frames
     )
     tg = scale_to_g1(j, contact, G1_MOTION_FPS)
-    return balance_steps(tg) if cfg.balance == "lipm" else tg
+    return balance_steps(tg, cfg.balance_max_shift_m) if cfg.balance == "lipm" else tg
 
 
 def _fast(tg: Targets, cfg: RetargetConfig):

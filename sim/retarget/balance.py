@@ -69,20 +69,34 @@ def lipm_com(p: np.ndarray, fps: float, omega: float) -> np.ndarray:
     return np.stack([np.convolve(padded[:, d], k, mode="valid") for d in range(2)], axis=1)
 
 
-def balance_steps(tg: Targets) -> Targets:
+def capped(shift: np.ndarray, max_shift: float) -> tuple[np.ndarray, float]:
+    """(shift with its length cut to ``max_shift``, share of frames cut)."""
+    n = np.linalg.norm(shift, axis=1)
+    over = n > max_shift
+    scale = np.where(over, max_shift / np.maximum(n, 1e-12), 1.0)
+    return shift * scale[:, None], float(over.mean())
+
+
+def balance_steps(tg: Targets, max_shift: float = 0.25) -> Targets:
     """``tg`` with the pelvis moved onto the balanced path (see the module) around its
-    steps; a clip without single support (standing, both-feet jumps) is returned as it is."""
+    steps, by at most ``max_shift`` [m]; a clip without single support (standing, both-feet
+    jumps) is returned as it is."""
     p = zmp_reference(tg.ankle[..., :2], tg.contact, tg.fps)
     if p is None:
         return tg
     omega = float(np.sqrt(G / max(float(np.mean(tg.pelvis_pos[:, 2])), 0.3)))
     c = lipm_com(p, tg.fps, omega)
     shift = np.zeros((tg.num_frames, 3))
-    shift[:, :2] = (c - tg.pelvis_pos[:, :2]) * step_window(tg.contact, tg.fps)[:, None]
+    shift[:, :2], cut = capped(
+        (c - tg.pelvis_pos[:, :2]) * step_window(tg.contact, tg.fps)[:, None], max_shift
+    )
     body = shift[:, None]
     return replace(
         tg,
         pelvis_pos=tg.pelvis_pos + shift, hip=tg.hip + body, knee=tg.knee + 0.5 * body,
         shoulder=tg.shoulder + body, elbow=tg.elbow + body, hand=tg.hand + body,
-        scale={**tg.scale, "balance_shift_max": float(np.linalg.norm(shift, axis=1).max())},
+        scale={
+            **tg.scale, "balance_shift_max": float(np.linalg.norm(shift, axis=1).max()),
+            "balance_capped_share": cut,
+        },
     )  # fmt: skip

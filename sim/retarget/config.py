@@ -31,6 +31,15 @@ class RetargetConfig(RgdConfig):
         "stance foot, so the G1 shifts its weight before a foot lifts; see "
         "sim.retarget.balance).",
     )
+    balance_max_shift_m: float = Field(
+        0.25,
+        gt=0.0,
+        le=0.5,
+        description="lipm: the pelvis moves at most this far [m]. The scaling loses ~0.1 m of "
+        "sway and a pendulum's start or stop leads the pelvis by up to ~0.2 m; more means a "
+        "single support that is no step (a wide stance with one foot's contact missed), and "
+        "is cut to this.",
+    )
     ik_iters_first: int = Field(
         40, ge=1, le=500, description="fast: IK iterations on the first frame (cold start)."
     )

@@ -59,6 +59,23 @@ def test_a_balanced_walk_keeps_its_zmp_on_the_soles_and_its_feet_where_they_were
     assert out["plain"] > 0.3 and out["balanced"] < 0.05, out
     np.testing.assert_array_equal(tg1.ankle, tg0.ankle)
     assert bal.meta["keybody_err_mean"] < 0.02 and bal.meta["scale"]["balance_shift_max"] > 0.02
+    assert bal.meta["scale"]["balance_capped_share"] == 0.0  # a walk's shift is under the cap
+
+
+def test_the_shift_is_cut_to_its_cap():
+    """A cap under what the walk needs: the pelvis moves that far and no further, in the
+    same direction, and the meta says how much of the clip was cut."""
+    joints = mo.walk(5.0)
+    free = prepare(joints, mo.FPS, BALANCED)
+    cut = prepare(joints, mo.FPS, RetargetConfig(balance="lipm", balance_max_shift_m=0.03))
+    plain = prepare(joints, mo.FPS, RetargetConfig())
+    d_free, d_cut = free.pelvis_pos - plain.pelvis_pos, cut.pelvis_pos - plain.pelvis_pos
+    n_free, n_cut = np.linalg.norm(d_free, axis=1), np.linalg.norm(d_cut, axis=1)
+    assert n_free.max() > 0.05 and n_cut.max() == pytest.approx(0.03)
+    np.testing.assert_allclose(n_cut, np.minimum(n_free, 0.03), atol=1e-12)
+    big = n_free > 0.03
+    np.testing.assert_allclose(d_cut[big] / n_cut[big, None], d_free[big] / n_free[big, None])
+    assert cut.scale["balance_capped_share"] == pytest.approx(big.mean())
 
 
 def test_a_clip_without_steps_is_left_as_it_is():
@@ -73,3 +90,5 @@ def test_balance_is_off_by_default_and_checked():
     assert RetargetConfig().balance == "none"
     with pytest.raises(ValueError, match="balance"):
         RetargetConfig(balance="zmp")
+    with pytest.raises(ValueError, match="balance_max_shift_m"):
+        RetargetConfig(balance="lipm", balance_max_shift_m=0.0)

@@ -203,10 +203,13 @@ def test_import_motionmillion_converts_retargets_and_reports(tmp_path):
 
 
 def test_cli_import_bvh_real_cmu_clips(shared_dir, tmp_path):
+    """The real CMU walk imports, kept, and with --balance its pelvis is moved over the
+    stance foot while its feet stay where the capture put them. Its final wide stance (feet
+    0.75 m apart, one foot's contact missed) would move the pelvis 0.40 m: cut to 0.25 m."""
     out = tmp_path / "bvh"
     r = subprocess.run(
         [*rgd_exe(), "data", "import", "bvh", str(shared_dir / "data" / "cmu_bvh"),
-         "--out", str(out), "--workers", "1", "--quiet"],
+         "--out", str(out), "--workers", "1", "--balance", "lipm", "--quiet"],
         capture_output=True, text=True,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
@@ -218,6 +221,9 @@ def test_cli_import_bvh_real_cmu_clips(shared_dir, tmp_path):
     assert np.linalg.norm(m.root_pos[-1, :2] - m.root_pos[0, :2]) > 1.0  # it walks
     assert m.foot_contact[:, 0].any() and m.foot_contact[:, 1].any()
     assert walk["foot_sliding_cm"] < 0.5
+    assert json.loads((out / "config.json").read_text())["process"]["retarget"]["balance"] == "lipm"
+    assert m.meta["scale"]["balance_shift_max"] == pytest.approx(0.25)
+    assert 0.0 < m.meta["scale"]["balance_capped_share"] < 0.2
 
 
 def test_killed_import_resumes_without_redoing_finished_clips(tmp_path):
