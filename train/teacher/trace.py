@@ -64,19 +64,23 @@ def plot(rows: dict[str, np.ndarray], title: str, out: str | Path) -> Path:
     import matplotlib.pyplot as plt
 
     t = rows["t_s"]
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    panels = (("pelvis_x", "pelvis x [m]"), ("pelvis_z", "pelvis height [m]"))
-    for ax, (key, label) in zip(axes[:2], panels, strict=True):
+    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    panels = (
+        ("pelvis_x", "pelvis x [m]"),
+        ("pelvis_y", "pelvis y [m] (weight shift)"),
+        ("pelvis_z", "pelvis height [m]"),
+    )
+    for ax, (key, label) in zip(axes[:3], panels, strict=True):
         ax.plot(t, rows[key], "C0", label="robot")
         ax.plot(t, rows[f"{key}_ref"], "C0--", label="reference")
         ax.set_ylabel(label)
         ax.legend(loc="best")
     for side, color in (("lfoot", "C1"), ("rfoot", "C2")):
-        axes[2].plot(t, rows[f"{side}_z"], color, label=f"{side} robot")
-        axes[2].plot(t, rows[f"{side}_z_ref"], f"{color}--", label=f"{side} reference")
-    axes[2].set_ylabel("foot height [m]")
-    axes[2].set_xlabel("time [s]")
-    axes[2].legend(loc="best", ncol=2)
+        axes[3].plot(t, rows[f"{side}_z"], color, label=f"{side} robot")
+        axes[3].plot(t, rows[f"{side}_z_ref"], f"{color}--", label=f"{side} reference")
+    axes[3].set_ylabel("foot height [m]")
+    axes[3].set_xlabel("time [s]")
+    axes[3].legend(loc="best", ncol=2)
     axes[0].set_title(title)
     fig.tight_layout()
     out = Path(out)
@@ -128,7 +132,8 @@ def main(argv: list[str] | None = None) -> None:
     lift = foot_lift(rows)
     print(" ".join(f"{k} {v:.3f}" for k, v in lift.items()))
     if a.plot:
-        print(f"plot: {plot(rows, f'{a.clip} ({a.teacher})', a.plot)}")
+        who = "zero residual: the reference's joints as targets" if a.zero_residual else a.teacher
+        print(f"plot: {plot(rows, f'{a.clip} ({who})', a.plot)}")
     if a.json:
         blob = {"teacher": a.teacher, "clip": a.clip, "split": a.split, **lift,
                 "frames": {k: v.tolist() for k, v in rows.items()}}  # fmt: skip
