@@ -104,6 +104,8 @@ def test_load_teacher_from_run_and_checkpoint(dataset, tmp_path):
     assert env["num_envs"] == cfg.env.num_envs
     x = torch.randn(4, final.cfg.obs_dim)
     assert torch.equal(final(x), ckpt(x))
+    with pytest.raises(ValueError, match=r"ckpt_000002\.rank0\.pt: not a teacher"):
+        load_teacher(tmp_path / "checkpoints" / "ckpt_000002.rank0.pt")
 
 
 def test_init_from_starts_with_that_policy_and_fresh_training_state(dataset, tmp_path):

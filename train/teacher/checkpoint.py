@@ -88,11 +88,17 @@ def load_teacher(path: str | Path):
     from policies.config import TeacherConfig
     from policies.teacher import TeacherActorCritic
 
-    blob = torch.load(_teacher_file(path), weights_only=False)
+    file = _teacher_file(path)
+    blob = torch.load(file, weights_only=False)
     if "state_dict" in blob:  # teacher.pt
         net, state, env = blob["net"], blob["state_dict"], blob.get("env")
-    else:  # shared checkpoint
+    elif "policy" in blob and "config" in blob:  # shared checkpoint
         net, state, env = blob["config"]["net"], blob["policy"], blob["config"]["env"]
+    else:
+        raise ValueError(
+            f"{file}: not a teacher (no 'state_dict', no 'policy'; keys {sorted(blob)}); a "
+            "rank's environment state ckpt_N.rankR.pt? give ckpt_N.pt or the run folder"
+        )
     policy = TeacherActorCritic(TeacherConfig.model_validate(net))
     policy.load_state_dict(state)
     policy.eval()
