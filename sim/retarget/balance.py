@@ -77,7 +77,7 @@ def capped(shift: np.ndarray, max_shift: float) -> tuple[np.ndarray, float]:
     return shift * scale[:, None], float(over.mean())
 
 
-def balance_steps(tg: Targets, max_shift: float = 0.25) -> Targets:
+def balance_steps(tg: Targets, max_shift: float) -> Targets:
     """``tg`` with the pelvis moved onto the balanced path (see the module) around its
     steps, by at most ``max_shift`` [m]; a clip without single support (standing, both-feet
     jumps) is returned as it is."""
