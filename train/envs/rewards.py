@@ -85,6 +85,12 @@ class RewardInputs:
     dt: float = 0.02
 
 
+def anchor_point(ref_root_pos: np.ndarray, root_pos: np.ndarray) -> np.ndarray:
+    """(N, 3) where the anchor frame puts the reference pelvis: the robot pelvis's x, y at
+    the reference's height."""
+    return np.concatenate([root_pos[:, :2], ref_root_pos[:, 2:3]], axis=1)
+
+
 def anchor_aligned(
     ref_body: np.ndarray,
     ref_root_pos: np.ndarray,
@@ -96,7 +102,7 @@ def anchor_aligned(
     heading difference about the reference pelvis, then moved to the robot pelvis's x, y (the
     reference's height kept, so sinking and jumping still count)."""
     d_yaw = rpy(root_quat)[:, 2] - rpy(ref_root_quat)[:, 2]
-    anchor = np.concatenate([root_pos[:, :2], ref_root_pos[:, 2:3]], axis=1)
+    anchor = anchor_point(ref_root_pos, root_pos)
     return rotate(yaw_mat_inv(-d_yaw), ref_body - ref_root_pos[:, None]) + anchor[:, None]
 
 

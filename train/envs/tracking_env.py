@@ -327,7 +327,7 @@ class TrackingEnv:
         """The reference pelvis in the frame of ``_reward_bodies`` (anchor: on the robot's)."""
         if self.cfg.rewards.body_frame == "world":
             return r["root_pos"]
-        return np.concatenate([qpos[:, 0:2], r["root_pos"][:, 2:3]], axis=1)
+        return rw.anchor_point(r["root_pos"], qpos[:, 0:3])
 
     def _after_step(self, s: dict) -> StepResult:
         ix, n = self.batch.idx, self.n
