@@ -23,6 +23,14 @@ def parse_latency_ms(text: str) -> tuple[float, float]:
     return lo, hi
 
 
+def check_latency_ms(window: tuple[float, float]) -> tuple[float, float]:
+    """``window`` if it is a latency window the low level can emulate, else ValueError."""
+    lo, hi = window
+    if lo < 0 or hi < lo or hi > 1000:
+        raise ValueError(f"latency_ms {window}: need 0 <= MIN <= MAX <= 1000")
+    return window
+
+
 class G1SimConfig(RgdConfig):
     """The emulated G1 low-level controller: physics, PD, latency, loss and motor timeout."""
 
@@ -77,9 +85,7 @@ class G1SimConfig(RgdConfig):
 
     @model_validator(mode="after")
     def _check(self):
-        lo, hi = self.latency_ms
-        if lo < 0 or hi < lo or hi > 1000:
-            raise ValueError(f"latency_ms {self.latency_ms}: need 0 <= MIN <= MAX <= 1000")
+        check_latency_ms(self.latency_ms)
         sub = 1.0 / (self.lowlevel_hz * self.physics_dt)
         if abs(sub - round(sub)) > 1e-6 or round(sub) < 1:
             raise ValueError(

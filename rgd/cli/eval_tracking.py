@@ -104,6 +104,7 @@ def teacher_cmd(
     split: Annotated[str | None, typer.Option(help=_HT("split"))] = None,
     clips: Annotated[int | None, typer.Option(help=_HT("clips"))] = None,
     physics: Annotated[str | None, typer.Option(help=_HT("physics"))] = None,
+    latency_ms: Annotated[str | None, typer.Option("--latency", help=_HT("latency_ms"))] = None,
     json_path: Annotated[str | None, typer.Option("--json", help=_HT("json_path"))] = None,
     video_dir: Annotated[str | None, typer.Option(help=_HT("video_dir"))] = None,
     preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
@@ -115,7 +116,8 @@ def teacher_cmd(
     from sim.g1_motion import MotionFileError
 
     over = {"teacher": teacher, "data": data, "split": split, "clips": clips,
-            "physics": physics, "json_path": json_path, "video_dir": video_dir}  # fmt: skip
+            "physics": physics, "latency_ms": latency_ms, "json_path": json_path,
+            "video_dir": video_dir}  # fmt: skip
     cfg = _config("eval.teacher", preset, over)
     from train.eval_tracking.teacher import run_eval_teacher
 

@@ -60,6 +60,20 @@ def test_own_physics_matches_the_in_training_evaluation(coarse_run, dataset):
     assert sim["e_mpjpe"] != pytest.approx(res["e_mpjpe"], abs=1e-9)  # other physics ran
 
 
+def test_latency_option_reaches_the_low_level_and_bad_windows_are_refused(coarse_run, tmp_path):
+    base = run_eval_teacher(EvalTeacherConfig(teacher=str(coarse_run)))
+    none = run_eval_teacher(EvalTeacherConfig(teacher=str(coarse_run), latency_ms="0"))
+    assert base["latency_ms"] == [18.0, 30.0] and none["latency_ms"] == [0.0, 0.0]
+    assert none["e_mpjpe"] != pytest.approx(base["e_mpjpe"], abs=1e-9)  # no delay, other run
+    out = tmp_path / "t.json"
+    r = subprocess.run(
+        [*rgd_exe(), "eval", "teacher", "--teacher", str(coarse_run), "--latency", "30:10",
+         "--json", str(out), "--quiet"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode != 0 and "MIN <= MAX" in r.stderr and not out.exists()
+
+
 def test_a_checkpoint_without_a_run_config_needs_data(coarse_run, tmp_path):
     lone = tmp_path / "teacher.pt"
     lone.write_bytes((coarse_run / "teacher.pt").read_bytes())
@@ -75,12 +89,13 @@ def test_trace_lists_the_robot_against_the_clip_frame_by_frame(coarse_run, datas
 
     out = tmp_path / "trace.json"
     main(["--teacher", str(coarse_run), "--data", str(dataset), "--clip", "squat_test",
-          "--json", str(out), "--plot", str(tmp_path / "trace.png")])  # fmt: skip
+          "--json", str(out), "--plot", str(tmp_path / "trace.png"),
+          "--latency", "25"])  # fmt: skip
     blob = json.loads(out.read_text())
     clip = MotionLibrary.from_dir(dataset, "test")
     ref = clip.root_pos[: clip.length[0]]
     frames = blob["frames"]
-    assert len(frames["t_s"]) == clip.length[0]
+    assert len(frames["t_s"]) == clip.length[0] and blob["latency_ms"] == [25.0, 25.0]
     assert frames["pelvis_z_ref"] == pytest.approx(ref[:, 2].tolist())
     assert frames["pelvis_z"][0] == pytest.approx(ref[0, 2], abs=1e-3)  # starts on the clip
     feet = clip.keybody_pos[: clip.length[0], [2, 5], 2]

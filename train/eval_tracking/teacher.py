@@ -60,16 +60,21 @@ def run_eval_teacher(cfg: EvalTeacherConfig, echo=lambda m: None) -> dict:
         raise FileNotFoundError(f"{cfg.teacher}: no run config.json names the data; pass --data")
     lib = MotionLibrary.from_dir(data, cfg.split, cfg.clips)
     env_cfg = env_for(env, cfg.physics)
+    latency = cfg.latency_ms or G1SimConfig().latency_ms
     echo(
         f"tracking {lib.num_clips} clips with the teacher, physics "
-        f"{env_cfg.sim.physics_dt * 1e3:g} ms / {env_cfg.sim.lowlevel_hz:g} Hz"
+        f"{env_cfg.sim.physics_dt * 1e3:g} ms / {env_cfg.sim.lowlevel_hz:g} Hz, latency "
+        f"{':'.join(f'{v:g}' for v in latency)} ms"
     )
-    records = record_clips(teacher_act(policy), lib, env_cfg, list(range(lib.num_clips)))
+    records = record_clips(
+        teacher_act(policy), lib, env_cfg, list(range(lib.num_clips)), latency_ms=latency
+    )
     clips = [record_metrics(lib.names[c], records[c]) for c in range(lib.num_clips)]
     res = {
         **aggregate(clips, lib.families),
         "mode": "teacher", "teacher": str(cfg.teacher), "data": str(data), "split": cfg.split,
         "physics_dt": env_cfg.sim.physics_dt, "lowlevel_hz": env_cfg.sim.lowlevel_hz,
+        "latency_ms": list(latency),
         "config": cfg.model_dump(mode="json"),
     }  # fmt: skip
     if cfg.video_dir:

@@ -27,9 +27,13 @@ LOWER_KEYBODIES = list(range(6))  # hips, knees, ankles (KEY_BODIES order)
 LOWER_JOINTS = list(range(12))  # the two legs (JOINT_ORDER)
 
 
-def eval_env_config(cfg: TrackingEnvConfig, num_envs: int) -> TrackingEnvConfig:
-    """``cfg`` made deterministic: no randomization, rgd sim latency, no early ends."""
-    sim = G1SimConfig(**{**cfg.sim.model_dump(), "latency_ms": G1SimConfig().latency_ms})
+def eval_env_config(
+    cfg: TrackingEnvConfig, num_envs: int, latency_ms: tuple[float, float] | None = None
+) -> TrackingEnvConfig:
+    """``cfg`` made deterministic: no randomization, no early ends, the ``rgd sim`` latency
+    (or ``latency_ms``: what a teacher makes of a clip with less or more delay)."""
+    lat = G1SimConfig().latency_ms if latency_ms is None else latency_ms
+    sim = G1SimConfig(**{**cfg.sim.model_dump(), "latency_ms": lat})
     return TrackingEnvConfig.model_validate(
         {
             **cfg.model_dump(),
@@ -62,14 +66,19 @@ def teacher_act(policy: TeacherActorCritic) -> Act:
 
 
 def record_clips(
-    act: Act, lib: MotionLibrary, cfg: TrackingEnvConfig, clips: list[int], max_envs: int = 64
+    act: Act,
+    lib: MotionLibrary,
+    cfg: TrackingEnvConfig,
+    clips: list[int],
+    max_envs: int = 64,
+    latency_ms: tuple[float, float] | None = None,
 ) -> dict[int, dict[str, np.ndarray]]:
-    """Track each clip once from frame 0; per clip the per-frame robot and reference arrays
-    (frame 0 is the initial state)."""
+    """Track each clip once from frame 0 (``eval_env_config``'s environment); per clip the
+    per-frame robot and reference arrays (frame 0 is the initial state)."""
     out: dict[int, dict[str, np.ndarray]] = {}
     for lo in range(0, len(clips), max_envs):
         wave = clips[lo : lo + max_envs]
-        env = TrackingEnv(eval_env_config(cfg, len(wave)), lib)
+        env = TrackingEnv(eval_env_config(cfg, len(wave), latency_ms), lib)
         try:
             env.set_fixed_starts([(c, 0) for c in wave])
             env.reset()

@@ -2,10 +2,11 @@
 the reference, so a failure can be read (it fell behind, it never lifted a foot, it tipped).
 
 python -m train.teacher.trace --teacher runs/NAME --data DIR --clip walk_forward_00000
-    [--split test] [--zero-residual] [--every 10] [--plot trace.png] [--json trace.json]
+    [--split test] [--zero-residual] [--latency 18:30] [--every 10] [--plot trace.png]
+    [--json trace.json]
 
 The run is ``rgd eval teacher``'s: from the clip's first frame on rgd sim's physics, no
-randomization, the ``rgd sim`` latency, no early end.
+randomization, the ``rgd sim`` latency (or ``--latency``), no early end.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.config import G1SimConfig, parse_latency_ms
 from train.envs.rewards import FEET
 
 COLUMNS = ("t_s", "pelvis_x", "pelvis_x_ref", "pelvis_y", "pelvis_y_ref", "pelvis_z",
@@ -90,11 +92,16 @@ def plot(rows: dict[str, np.ndarray], title: str, out: str | Path) -> Path:
 
 
 def trace(
-    teacher: str, data: str, clip: str, split: str = "test", zero: bool = False
+    teacher: str,
+    data: str,
+    clip: str,
+    split: str = "test",
+    zero: bool = False,
+    latency_ms: tuple[float, float] | None = None,
 ) -> dict[str, np.ndarray]:
     """Track ``clip`` of ``data``'s ``split`` with ``teacher`` (``zero``: in the teacher's
     environment, a zero residual, so the targets are the reference's own joints: what the PD
-    alone makes of the clip); its per-frame columns."""
+    alone makes of the clip; ``latency_ms``: instead of rgd sim's); its per-frame columns."""
     from train.envs.motion_lib import MotionLibrary
     from train.eval_tracking.teacher import env_for
     from train.teacher.checkpoint import load_teacher
@@ -109,7 +116,8 @@ def trace(
     if clip not in lib.names:
         raise SystemExit(f"{data} ({split}): no clip {clip!r}; clips: {', '.join(lib.names)}")
     c = lib.names.index(clip)
-    return trace_rows(record_clips(act, lib, cfg, [c])[c], float(lib.fps))
+    rec = record_clips(act, lib, cfg, [c], latency_ms=latency_ms)[c]
+    return trace_rows(rec, float(lib.fps))
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -123,19 +131,27 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="Zero residual instead of the policy: the reference's joints as targets.",
     )
+    ap.add_argument(
+        "--latency",
+        type=parse_latency_ms,
+        help="Command latency [ms], MS or MIN:MAX (default: rgd sim's, 18:30).",
+    )
     ap.add_argument("--every", type=int, default=10, help="Print every N-th frame.")
     ap.add_argument("--plot", help="Write the pelvis and feet against the reference (PNG).")
     ap.add_argument("--json", help="Write the per-frame columns and the foot lifts (JSON).")
     a = ap.parse_args(argv)
-    rows = trace(a.teacher, a.data, a.clip, a.split, a.zero_residual)
+    rows = trace(a.teacher, a.data, a.clip, a.split, a.zero_residual, a.latency)
     print(table(rows, max(1, a.every)))
     lift = foot_lift(rows)
     print(" ".join(f"{k} {v:.3f}" for k, v in lift.items()))
     if a.plot:
         who = "zero residual: the reference's joints as targets" if a.zero_residual else a.teacher
+        if a.latency is not None:
+            who += f", latency {':'.join(f'{v:g}' for v in a.latency)} ms"
         print(f"plot: {plot(rows, f'{a.clip} ({who})', a.plot)}")
     if a.json:
-        blob = {"teacher": a.teacher, "clip": a.clip, "split": a.split, **lift,
+        blob = {"teacher": a.teacher, "clip": a.clip, "split": a.split,
+                "latency_ms": list(a.latency or G1SimConfig().latency_ms), **lift,
                 "frames": {k: v.tolist() for k, v in rows.items()}}  # fmt: skip
         Path(a.json).write_text(json.dumps(blob))
         print(f"json: {a.json}")
