@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import AfterValidator, BeforeValidator, Field, model_validator
 
 from rgd.config import RgdConfig
 from rgd.protocol import DEFAULT_LCM_URL
@@ -31,6 +31,18 @@ def check_latency_ms(window: tuple[float, float]) -> tuple[float, float]:
     return window
 
 
+def _latency_in(v):
+    if isinstance(v, (int, float)):  # one number, as ``--set x=25`` gives it: fixed
+        return (v, v)
+    return parse_latency_ms(v) if isinstance(v, str) else v
+
+
+# A command latency window [ms]: (MIN, MAX) or the CLI's "MIN:MAX" / "MS", checked.
+LatencyWindow = Annotated[
+    tuple[float, float], BeforeValidator(_latency_in), AfterValidator(check_latency_ms)
+]
+
+
 class G1SimConfig(RgdConfig):
     """The emulated G1 low-level controller: physics, PD, latency, loss and motor timeout."""
 
@@ -38,7 +50,7 @@ class G1SimConfig(RgdConfig):
     lowlevel_hz: float = Field(
         500.0, ge=50.0, le=4000.0, description="Low-level tick and state rate [Hz]."
     )
-    latency_ms: tuple[float, float] = Field(
+    latency_ms: LatencyWindow = Field(
         (18.0, 30.0),
         description="Command latency window [ms], MIN:MAX; each command is applied after a "
         "delay drawn uniformly from it (MIN = MAX: fixed; 0: none).",
@@ -78,14 +90,8 @@ class G1SimConfig(RgdConfig):
         None, description="Use this G1 MJCF instead of the built model (joints mapped by name)."
     )
 
-    @field_validator("latency_ms", mode="before")
-    @classmethod
-    def _parse_latency(cls, v):
-        return parse_latency_ms(v) if isinstance(v, str) else v
-
     @model_validator(mode="after")
     def _check(self):
-        check_latency_ms(self.latency_ms)
         sub = 1.0 / (self.lowlevel_hz * self.physics_dt)
         if abs(sub - round(sub)) > 1e-6 or round(sub) < 1:
             raise ValueError(

@@ -68,7 +68,9 @@ def test_nan_stops_naming_iteration_and_env_and_keeps_the_checkpoint(dataset, tm
 
 
 def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_path):
-    cfg = quick_config(dataset, tmp_path, stage1_iters=2, stage2_iters=1, eval_every=3)
+    cfg = quick_config(
+        dataset, tmp_path, stage1_iters=2, stage2_iters=1, eval_every=3, eval_latency_ms=0
+    )
     res = run_train_teacher(cfg)
     assert res["status"] == "finished" and res["iteration"] == 3 and res["stage"] == "general"
     assert json.loads((tmp_path / "config.json").read_text())["stage1_iters"] == 2
@@ -78,6 +80,8 @@ def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_p
                 "curriculum/threshold_m", "perf/env_steps_per_s", "loss/value"):  # fmt: skip
         assert key in rows[0], key
     assert "eval/success" in rows[-1] and "eval/e_mpkpe" in rows[-1]
+    held_out = json.loads((tmp_path / "eval" / "eval_000003.json").read_text())
+    assert held_out["latency_ms"] == [0.0, 0.0]  # eval_latency_ms, not rgd sim's 18:30
     filt = json.loads((tmp_path / "filter.json").read_text())
     assert filt["clips"] == 3 and filt["threshold"] == 0.6
     assert all({"e_key", "e_dof", "e", "kept"} <= set(r) for r in filt["all"])

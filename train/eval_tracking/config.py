@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, model_validator
 
 from rgd.config import RgdConfig, register_preset
 from rgd.protocol import DEFAULT_LCM_URL
-from sim.config import check_latency_ms, parse_latency_ms
+from sim.config import LatencyWindow
 
 
 class EvalTrackingConfig(RgdConfig):
@@ -109,23 +109,13 @@ class EvalTeacherConfig(RgdConfig):
         description="sim: rgd sim's physics (2 ms timestep, 500 Hz PD), the robot the daemon "
         "drives; run: the physics the teacher trained with (its env.sim).",
     )
-    latency_ms: tuple[float, float] | None = Field(
+    latency_ms: LatencyWindow | None = Field(
         None,
         description="Command latency window [ms], MIN:MAX (default: rgd sim's, 18:30); 0: "
         "none, to see what the delay costs a teacher.",
     )
     json_path: str | None = Field(None, description="Write the results to this JSON.")
     video_dir: str | None = Field(None, description="MP4s of the best and worst clip here.")
-
-    @field_validator("latency_ms", mode="before")
-    @classmethod
-    def _parse_latency(cls, v):
-        return parse_latency_ms(v) if isinstance(v, str) else v
-
-    @field_validator("latency_ms")
-    @classmethod
-    def _check_latency(cls, v):
-        return None if v is None else check_latency_ms(v)
 
 
 @register_preset("eval.teacher", "quick")

@@ -20,6 +20,7 @@ from pydantic import Field, model_validator
 
 from policies.config import TeacherConfig
 from rgd.config import RgdConfig, register_preset
+from sim.config import LatencyWindow
 from train.data.heldout import ExcludeFamilies
 from train.envs.config import CASConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.observations import CRITIC_EXTRA_DIM
@@ -113,6 +114,11 @@ class TeacherTrainConfig(RgdConfig):
     stage2_iters: int = Field(1000, ge=0, description="Iterations of the general teacher.")
     eval_every: int = Field(100, ge=0, description="Held-out evaluation period (0: never).")
     eval_clips: int = Field(32, ge=1, description="Held-out clips evaluated.")
+    eval_latency_ms: LatencyWindow | None = Field(
+        None,
+        description="Command latency of the held-out evaluation [ms], MIN:MAX (default: rgd "
+        "sim's, 18:30).",
+    )
     save_every: int = Field(50, ge=1, description="Checkpoint period [iterations].")
     keep_checkpoints: int = Field(3, ge=1, description="Checkpoints kept (older pruned).")
     seed: int = Field(0, ge=0, description="Seed (networks, sampling, environments).")

@@ -112,11 +112,15 @@ def _record_wave(act: Act, env: TrackingEnv, wave: list[int]) -> dict[int, dict]
 
 
 def evaluate(
-    act: Act, lib: MotionLibrary, cfg: TrackingEnvConfig, clips: list[int] | None = None
+    act: Act,
+    lib: MotionLibrary,
+    cfg: TrackingEnvConfig,
+    clips: list[int] | None = None,
+    latency_ms: tuple[float, float] | None = None,
 ) -> list[ClipMetrics]:
-    """Tracking metrics of ``clips`` (default all) of ``lib``."""
+    """Tracking metrics of ``clips`` (default all) of ``lib`` (``record_clips``'s run)."""
     clips = list(range(lib.num_clips)) if clips is None else clips
-    rec = record_clips(act, lib, cfg, clips)
+    rec = record_clips(act, lib, cfg, clips, latency_ms=latency_ms)
     return [
         clip_metrics(
             lib.names[c],

@@ -23,6 +23,7 @@ import torch
 from torch.distributions import Normal
 
 from policies.teacher import TeacherActorCritic
+from sim.config import G1SimConfig
 from train.envs.config import REWARD_TERMS
 from train.envs.motion_lib import MotionLibrary, select_motions, with_slowed_copies
 from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
@@ -279,11 +280,19 @@ class TeacherTrainer:
     def evaluate(self) -> dict | None:
         if self.lib_eval is None or not self.dist.main:
             return None
-        clips = evaluate(teacher_act(self.policy), self.lib_eval, self.cfg.env)
+        lat = self.cfg.eval_latency_ms
+        clips = evaluate(teacher_act(self.policy), self.lib_eval, self.cfg.env, latency_ms=lat)
         out = summarize(clips)
         (self.run_dir / "eval").mkdir(parents=True, exist_ok=True)
         (self.run_dir / "eval" / f"eval_{self.iteration:06d}.json").write_text(
-            json.dumps({"summary": out, "clips": [c.to_dict() for c in clips]}, indent=1)
+            json.dumps(
+                {
+                    "summary": out,
+                    "latency_ms": list(lat or G1SimConfig().latency_ms),
+                    "clips": [c.to_dict() for c in clips],
+                },
+                indent=1,
+            )  # fmt: skip
         )
         return out
 
