@@ -103,3 +103,25 @@ def test_trace_lists_the_robot_against_the_clip_frame_by_frame(coarse_run, datas
     assert (tmp_path / "trace.png").stat().st_size > 0
     with pytest.raises(SystemExit, match="no clip 'nope'"):
         main(["--teacher", str(coarse_run), "--data", str(dataset), "--clip", "nope"])
+
+
+def test_step_times_are_the_lift_offs_before_the_fall():
+    from train.teacher.trace import step_times
+
+    t = np.arange(0.0, 3.0, 0.02)
+
+    def bump(at: float) -> np.ndarray:  # a 10 cm step of 0.3 s starting at ``at``
+        return (
+            0.1 * np.clip(np.sin(np.pi * (t - at) / 0.3), 0, None) * ((t >= at) & (t <= at + 0.3))
+        )
+
+    floor = np.full_like(t, 0.035)
+    rows = {"t_s": t, "pelvis_z_ref": np.full_like(t, 0.79),
+            "pelvis_z": np.where(t < 2.2, 0.79, 0.2),  # down at 2.2 s
+            "lfoot_z_ref": floor + bump(0.5) + bump(1.5), "lfoot_z": floor + bump(1.6),
+            "rfoot_z_ref": floor + bump(1.0), "rfoot_z": floor + bump(2.5)}  # fmt: skip
+    s = step_times(rows)
+    assert s["lfoot_steps_ref_s"] == pytest.approx([0.56, 1.56], abs=0.021)
+    assert s["lfoot_steps_robot_s"] == pytest.approx([1.66], abs=0.021)
+    assert s["rfoot_steps_ref_s"] == pytest.approx([1.06], abs=0.021)
+    assert s["rfoot_steps_robot_s"] == []  # its only lift comes after the fall

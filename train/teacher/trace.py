@@ -50,6 +50,21 @@ def foot_lift(rows: dict[str, np.ndarray], fallen_m: float = 0.25) -> dict[str, 
     return out
 
 
+def step_times(rows: dict[str, np.ndarray], lift_m: float = 0.03) -> dict[str, list[float]]:
+    """When each foot leaves the floor [s], robot and reference, while the robot is up (as
+    ``foot_lift``): a step is the foot rising ``lift_m`` above its lowest point. A robot
+    whose list lacks the reference's first entry skipped the step from standing."""
+    n = max(int(np.searchsorted(rows["t_s"], foot_lift(rows)["up_s"])), 1)
+    out = {}
+    for side in ("lfoot", "rfoot"):
+        for who, key in (("robot", f"{side}_z"), ("ref", f"{side}_z_ref")):
+            z = rows[key][:n]
+            up = z > z.min() + lift_m
+            starts = np.flatnonzero(up[1:] & ~up[:-1]) + 1
+            out[f"{side}_steps_{who}_s"] = [round(float(t), 3) for t in rows["t_s"][starts]]
+    return out
+
+
 def table(rows: dict[str, np.ndarray], every: int) -> str:
     head = " | ".join(COLUMNS)
     lines = [head, " | ".join("---" for _ in COLUMNS)]
@@ -144,6 +159,8 @@ def main(argv: list[str] | None = None) -> None:
     print(table(rows, max(1, a.every)))
     lift = foot_lift(rows)
     print(" ".join(f"{k} {v:.3f}" for k, v in lift.items()))
+    steps = step_times(rows)
+    print(" ".join(f"{k} {v}" for k, v in steps.items()))
     if a.plot:
         who = "zero residual: the reference's joints as targets" if a.zero_residual else a.teacher
         if a.latency is not None:
@@ -151,7 +168,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"plot: {plot(rows, f'{a.clip} ({who})', a.plot)}")
     if a.json:
         blob = {"teacher": a.teacher, "clip": a.clip, "split": a.split,
-                "latency_ms": list(a.latency or G1SimConfig().latency_ms), **lift,
+                "latency_ms": list(a.latency or G1SimConfig().latency_ms), **lift, **steps,
                 "frames": {k: v.tolist() for k, v in rows.items()}}  # fmt: skip
         Path(a.json).write_text(json.dumps(blob))
         print(f"json: {a.json}")
