@@ -103,6 +103,9 @@ def test_trace_lists_the_robot_against_the_clip_frame_by_frame(coarse_run, datas
     assert (tmp_path / "trace.png").stat().st_size > 0
     with pytest.raises(SystemExit, match="no clip 'nope'"):
         main(["--teacher", str(coarse_run), "--data", str(dataset), "--clip", "nope"])
+    with pytest.raises(SystemExit):  # argparse: "need 0 <= MIN <= MAX", nothing run
+        main(["--teacher", str(coarse_run), "--data", str(dataset), "--clip", "squat_test",
+              "--latency", "30:10"])  # fmt: skip
 
 
 def test_step_times_are_the_lift_offs_before_the_fall():

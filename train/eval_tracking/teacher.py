@@ -24,7 +24,7 @@ from train.eval_tracking.report import (
     write_json,
 )
 from train.teacher.checkpoint import load_teacher
-from train.teacher.evaluate import record_clips, teacher_act
+from train.teacher.evaluate import eval_latency, record_clips, teacher_act
 
 
 def run_config(teacher: str | Path) -> dict:
@@ -60,7 +60,7 @@ def run_eval_teacher(cfg: EvalTeacherConfig, echo=lambda m: None) -> dict:
         raise FileNotFoundError(f"{cfg.teacher}: no run config.json names the data; pass --data")
     lib = MotionLibrary.from_dir(data, cfg.split, cfg.clips)
     env_cfg = env_for(env, cfg.physics)
-    latency = cfg.latency_ms or G1SimConfig().latency_ms
+    latency = eval_latency(cfg.latency_ms)
     echo(
         f"tracking {lib.num_clips} clips with the teacher, physics "
         f"{env_cfg.sim.physics_dt * 1e3:g} ms / {env_cfg.sim.lowlevel_hz:g} Hz, latency "

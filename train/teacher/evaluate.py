@@ -27,13 +27,17 @@ LOWER_KEYBODIES = list(range(6))  # hips, knees, ankles (KEY_BODIES order)
 LOWER_JOINTS = list(range(12))  # the two legs (JOINT_ORDER)
 
 
+def eval_latency(latency_ms: tuple[float, float] | None = None) -> tuple[float, float]:
+    """The command latency an evaluation runs at [ms]: ``latency_ms``, or ``rgd sim``'s."""
+    return G1SimConfig().latency_ms if latency_ms is None else latency_ms
+
+
 def eval_env_config(
     cfg: TrackingEnvConfig, num_envs: int, latency_ms: tuple[float, float] | None = None
 ) -> TrackingEnvConfig:
     """``cfg`` made deterministic: no randomization, no early ends, the ``rgd sim`` latency
     (or ``latency_ms``: what a teacher makes of a clip with less or more delay)."""
-    lat = G1SimConfig().latency_ms if latency_ms is None else latency_ms
-    sim = G1SimConfig(**{**cfg.sim.model_dump(), "latency_ms": lat})
+    sim = G1SimConfig(**{**cfg.sim.model_dump(), "latency_ms": eval_latency(latency_ms)})
     return TrackingEnvConfig.model_validate(
         {
             **cfg.model_dump(),

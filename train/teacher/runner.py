@@ -23,7 +23,6 @@ import torch
 from torch.distributions import Normal
 
 from policies.teacher import TeacherActorCritic
-from sim.config import G1SimConfig
 from train.envs.config import REWARD_TERMS
 from train.envs.motion_lib import MotionLibrary, select_motions, with_slowed_copies
 from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
@@ -31,7 +30,7 @@ from train.metrics.tracking import summarize
 from train.teacher import checkpoint as ck
 from train.teacher.config import TeacherTrainConfig
 from train.teacher.dist import Dist, close_dist, init_dist
-from train.teacher.evaluate import evaluate, filter_errors, teacher_act
+from train.teacher.evaluate import eval_latency, evaluate, filter_errors, teacher_act
 from train.teacher.ppo import PPO, RolloutBuffer, gae
 
 Progress = Callable[[int, int, dict], None]
@@ -288,7 +287,7 @@ class TeacherTrainer:
             json.dumps(
                 {
                     "summary": out,
-                    "latency_ms": list(lat or G1SimConfig().latency_ms),
+                    "latency_ms": list(eval_latency(lat)),
                     "clips": [c.to_dict() for c in clips],
                 },
                 indent=1,

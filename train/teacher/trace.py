@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.config import G1SimConfig, parse_latency_ms
+from sim.config import check_latency_ms, parse_latency_ms
 from train.envs.rewards import FEET
 
 COLUMNS = ("t_s", "pelvis_x", "pelvis_x_ref", "pelvis_y", "pelvis_y_ref", "pelvis_z",
@@ -135,6 +135,13 @@ def trace(
     return trace_rows(rec, float(lib.fps))
 
 
+def _latency_arg(text: str) -> tuple[float, float]:
+    try:
+        return check_latency_ms(parse_latency_ms(text))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--teacher", required=True, help="Teacher run, teacher.pt or checkpoint.")
@@ -148,7 +155,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     ap.add_argument(
         "--latency",
-        type=parse_latency_ms,
+        type=_latency_arg,
         help="Command latency [ms], MS or MIN:MAX (default: rgd sim's, 18:30).",
     )
     ap.add_argument("--every", type=int, default=10, help="Print every N-th frame.")
@@ -167,8 +174,10 @@ def main(argv: list[str] | None = None) -> None:
             who += f", latency {':'.join(f'{v:g}' for v in a.latency)} ms"
         print(f"plot: {plot(rows, f'{a.clip} ({who})', a.plot)}")
     if a.json:
+        from train.teacher.evaluate import eval_latency
+
         blob = {"teacher": a.teacher, "clip": a.clip, "split": a.split,
-                "latency_ms": list(a.latency or G1SimConfig().latency_ms), **lift, **steps,
+                "latency_ms": list(eval_latency(a.latency)), **lift, **steps,
                 "frames": {k: v.tolist() for k, v in rows.items()}}  # fmt: skip
         Path(a.json).write_text(json.dumps(blob))
         print(f"json: {a.json}")
