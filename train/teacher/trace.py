@@ -36,12 +36,18 @@ def trace_rows(rec: dict[str, np.ndarray], fps: float) -> dict[str, np.ndarray]:
     return dict(zip(COLUMNS, cols, strict=True))
 
 
-def foot_lift(rows: dict[str, np.ndarray], fallen_m: float = 0.25) -> dict[str, float]:
-    """How far each foot rose above its lowest point, robot and reference [m], while the
-    robot is up (before its pelvis first drops ``fallen_m`` below the reference's): a
-    reference that steps with a robot whose feet stay down is a policy that shuffles."""
+def up_frames(rows: dict[str, np.ndarray], fallen_m: float = 0.25) -> int:
+    """Frames before the robot's pelvis first drops ``fallen_m`` below the reference's (all
+    of them if it never does)."""
     down = np.flatnonzero(rows["pelvis_z"] < rows["pelvis_z_ref"] - fallen_m)
-    n = int(down[0]) if len(down) else len(rows["t_s"])
+    return int(down[0]) if len(down) else len(rows["t_s"])
+
+
+def foot_lift(rows: dict[str, np.ndarray]) -> dict[str, float]:
+    """How far each foot rose above its lowest point, robot and reference [m], while the
+    robot is up (``up_frames``): a reference that steps with a robot whose feet stay down is
+    a policy that shuffles."""
+    n = up_frames(rows)
     out = {"up_s": float(rows["t_s"][min(n, len(rows["t_s"]) - 1)])}
     for side in ("lfoot", "rfoot"):
         for who, key in (("robot", f"{side}_z"), ("ref", f"{side}_z_ref")):
@@ -51,10 +57,10 @@ def foot_lift(rows: dict[str, np.ndarray], fallen_m: float = 0.25) -> dict[str, 
 
 
 def step_times(rows: dict[str, np.ndarray], lift_m: float = 0.03) -> dict[str, list[float]]:
-    """When each foot leaves the floor [s], robot and reference, while the robot is up (as
-    ``foot_lift``): a step is the foot rising ``lift_m`` above its lowest point. A robot
+    """When each foot leaves the floor [s], robot and reference, while the robot is up
+    (``up_frames``): a step is the foot rising ``lift_m`` above its lowest point. A robot
     whose list lacks the reference's first entry skipped the step from standing."""
-    n = max(int(np.searchsorted(rows["t_s"], foot_lift(rows)["up_s"])), 1)
+    n = max(up_frames(rows), 1)
     out = {}
     for side in ("lfoot", "rfoot"):
         for who, key in (("robot", f"{side}_z"), ("ref", f"{side}_z_ref")):
