@@ -23,6 +23,11 @@ def parse_latency_ms(text: str) -> tuple[float, float]:
     return lo, hi
 
 
+def format_latency_ms(window: tuple[float, float]) -> str:
+    """(18, 30) -> ``"18:30"``: ``parse_latency_ms``'s inverse, for messages and titles."""
+    return ":".join(f"{v:g}" for v in window)
+
+
 def check_latency_ms(window: tuple[float, float]) -> tuple[float, float]:
     """``window`` if it is a latency window the low level can emulate, else ValueError."""
     lo, hi = window

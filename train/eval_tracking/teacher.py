@@ -12,7 +12,7 @@ import json
 import time
 from pathlib import Path
 
-from sim.config import G1SimConfig
+from sim.config import G1SimConfig, format_latency_ms
 from train.envs.config import TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary
 from train.eval_tracking.config import EvalTeacherConfig
@@ -64,7 +64,7 @@ def run_eval_teacher(cfg: EvalTeacherConfig, echo=lambda m: None) -> dict:
     echo(
         f"tracking {lib.num_clips} clips with the teacher, physics "
         f"{env_cfg.sim.physics_dt * 1e3:g} ms / {env_cfg.sim.lowlevel_hz:g} Hz, latency "
-        f"{':'.join(f'{v:g}' for v in latency)} ms"
+        f"{format_latency_ms(latency)} ms"
     )
     records = record_clips(
         teacher_act(policy), lib, env_cfg, list(range(lib.num_clips)), latency_ms=latency

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.config import check_latency_ms, parse_latency_ms
+from sim.config import check_latency_ms, format_latency_ms, parse_latency_ms
 from train.envs.rewards import FEET
 
 COLUMNS = ("t_s", "pelvis_x", "pelvis_x_ref", "pelvis_y", "pelvis_y_ref", "pelvis_z",
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> None:
     if a.plot:
         who = "zero residual: the reference's joints as targets" if a.zero_residual else a.teacher
         if a.latency is not None:
-            who += f", latency {':'.join(f'{v:g}' for v in a.latency)} ms"
+            who += f", latency {format_latency_ms(a.latency)} ms"
         print(f"plot: {plot(rows, f'{a.clip} ({who})', a.plot)}")
     if a.json:
         from train.teacher.evaluate import eval_latency
