@@ -91,6 +91,13 @@ class GeneratorConfig(RgdConfig):
     cond_drop_prob: float = Field(
         0.1, ge=0.0, lt=1.0, description="Text condition dropout at training (for CFG)."
     )
+    word_drop_prob: float = Field(
+        0.0,
+        ge=0.0,
+        lt=1.0,
+        description="Share of the encoder's token states hidden from cross-attention at "
+        "training (at least one kept), so no single word decides the motion; 0: off.",
+    )
     prefix_mask_prob: float = Field(
         0.5,
         ge=0.0,

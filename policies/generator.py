@@ -8,8 +8,9 @@ every block by AdaLN-Zero; optionally the blocks also cross-attend to the encode
 states. The diffusion head turns ``z_i`` of a masked position into a token.
 
 Training (``training_loss``): mask ``ceil(cos(pi tau / 2) n)`` tokens (random positions or a
-suffix), drop the text condition 10% of the time (for CFG), and apply the head's diffusion
-loss on the masked tokens; a small head on the pooled embedding learns the length.
+suffix), drop the text condition 10% of the time (for CFG), optionally hide single words from
+cross-attention (``word_drop_prob``), and apply the head's diffusion loss on the masked
+tokens; a small head on the pooled embedding learns the length.
 
 Sampling (``encode_condition``, ``fill``, ``generate``) is TorchScript-compatible, so the
 exported ``generator.ts`` carries the whole algorithm; its noise comes from the caller (one
@@ -28,7 +29,7 @@ from torch import Tensor, nn
 from policies.config import GeneratorConfig
 from policies.diffusion_head import DiffusionHead, DiTHead
 from policies.layers import modulate
-from policies.masking import sample_training_mask
+from policies.masking import drop_words, sample_training_mask
 
 
 class SelfAttention(nn.Module):
@@ -113,6 +114,7 @@ class MaskedAutoregressiveGenerator(nn.Module):
         w = cfg.width
         self.token_dim, self.text_dim, self.max_tokens = cfg.token_dim, cfg.text_dim, cfg.max_tokens
         self.cond_drop_prob, self.prefix_mask_prob = cfg.cond_drop_prob, cfg.prefix_mask_prob
+        self.word_drop_prob = cfg.word_drop_prob
         self.tok_in = nn.Linear(cfg.token_dim, w)
         self.mask_token = nn.Parameter(torch.randn(1, 1, w) * 0.02)
         self.pos = nn.Parameter(torch.randn(1, cfg.max_tokens, w) * 0.02)
@@ -203,6 +205,8 @@ class MaskedAutoregressiveGenerator(nn.Module):
             ctx_mask = torch.ones(b, 1, dtype=torch.bool, device=dev)
         drop = torch.rand(b, generator=generator, device=dev) < self.cond_drop_prob
         c, ctx, ctx_mask = self.condition(pooled, ctx, ctx_mask, drop)
+        if self.training and self.word_drop_prob > 0:
+            ctx_mask = drop_words(ctx_mask, drop, self.word_drop_prob, generator)
         masked = sample_training_mask(lengths, n, self.prefix_mask_prob, generator)
         z = self.transformer(latents, ~masked, c, ctx, ctx_mask)
         diff = self.head.loss(latents[masked], z[masked], generator).mean()

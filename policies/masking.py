@@ -78,3 +78,15 @@ def temporal_chunks(n: int, first: int, chunk: int) -> list[tuple[int, int]]:
         s = e
         size = chunk
     return out
+
+
+def drop_words(
+    ctx_mask: Tensor, skip: Tensor, prob: float, generator: torch.Generator | None = None
+) -> Tensor:
+    """Hide each valid text position [B, L] with probability ``prob`` (rows in ``skip`` and
+    rows that would lose every position keep their mask): word dropout for cross-attention,
+    so the motion follows the sentence, not one word of it."""
+    keep = torch.rand(ctx_mask.shape, generator=generator, device=ctx_mask.device) >= prob
+    out = ctx_mask & keep
+    intact = skip | ~out.any(dim=1)
+    return torch.where(intact[:, None], ctx_mask, out)

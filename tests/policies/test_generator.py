@@ -194,6 +194,25 @@ def test_training_loss_backpropagates(objective, cross, seeded):
     assert set(missing) <= {"null_text", "null_ctx"}, missing
 
 
+def test_word_dropout_acts_in_training_only():
+    """Hidden words change the training loss; validation (eval mode) sees every word."""
+    kw = {"cross_attention": True, "dropout": 0.0, "cond_drop_prob": 0.0}
+    plain, dropping = _gen(**kw), _gen(word_drop_prob=0.5, **kw)
+    pooled, ctx, mask = _text(b=4, length=12)
+    x, lengths = torch.randn(4, 10, 64), torch.tensor([10, 4, 7, 9])
+
+    def loss(gen):
+        return float(
+            gen.training_loss(x, lengths, pooled, ctx, mask, torch.Generator().manual_seed(1))[
+                "diffusion"
+            ]
+        )
+
+    assert loss(dropping) == loss(plain)  # both in eval mode
+    dropping.train(), plain.train()
+    assert loss(dropping) != loss(plain)
+
+
 def test_condition_dropout_uses_the_null_text(seeded):
     gen = _gen(cond_drop_prob=0.0)
     pooled, ctx, mask = _text(b=2)

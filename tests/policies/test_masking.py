@@ -7,7 +7,13 @@ import math
 import pytest
 import torch
 
-from policies.masking import iterative_counts, mask_ratio, sample_training_mask, temporal_chunks
+from policies.masking import (
+    drop_words,
+    iterative_counts,
+    mask_ratio,
+    sample_training_mask,
+    temporal_chunks,
+)
 
 
 def test_mask_ratio_is_cosine():
@@ -59,3 +65,24 @@ def test_temporal_chunks_cover_left_to_right():
     assert temporal_chunks(7, 1, 2) == [(0, 1), (1, 3), (3, 5), (5, 7)]
     assert temporal_chunks(1, 1, 4) == [(0, 1)]
     assert temporal_chunks(6, 3, 3) == [(0, 3), (3, 6)]
+
+
+def test_drop_words_hides_words_but_never_padding_or_a_whole_sentence():
+    g = torch.Generator().manual_seed(0)
+    mask = torch.zeros(400, 12, dtype=torch.bool)
+    mask[:, :8] = True  # 8 words, 4 padding
+    mask[0, 1:] = False  # a one-word sentence
+    skip = torch.zeros(400, dtype=torch.bool)
+    skip[1] = True  # a row whose condition was dropped for CFG
+    out = drop_words(mask, skip, 0.25, g)
+    assert not (out & ~mask).any()  # padding stays hidden
+    assert out.any(dim=1).all()  # every sentence keeps a word
+    assert torch.equal(out[0], mask[0]) and torch.equal(out[1], mask[1])
+    hidden = (mask & ~out)[2:].sum() / mask[2:].sum()
+    assert 0.22 < float(hidden) < 0.28
+
+
+def test_drop_words_with_probability_zero_changes_nothing():
+    mask = torch.tensor([[True, True, False], [True, False, False]])
+    out = drop_words(mask, torch.zeros(2, dtype=torch.bool), 0.0)
+    assert torch.equal(out, mask)

@@ -84,6 +84,9 @@ def test_evaluation_reports_both_rows(evaluation, runs):
     table = markdown(saved)
     assert "| Ground Truth |" in table and "| rgd generator |" in table
     assert (root / "gen" / "eval" / "generation_eval.md").read_text() == table
+    missed = [it for it in gz["items"] if it["accuracy"] < 1.0]
+    assert (f"Missed prompts ({len(missed)};" in table) == bool(missed)
+    assert all(f"| {it['text']} | {it['category']} | {it['family']} |" in table for it in missed)
 
 
 def test_gallery_renders_decoded_skeletons(tiny_data, tmp_path):

@@ -3,6 +3,8 @@ shaped like the paper's Table 1, and the issue's goals (reported, never asserted
 
 from __future__ import annotations
 
+from collections import Counter
+
 from train.language.metrics import mean_interval
 
 ROWS = ("ground_truth", "reconstruction", "generator")
@@ -60,7 +62,26 @@ def markdown(result: dict) -> str:
         lines += [f"| {c} | {v['prompts']} | {v['accuracy']:.3f} | "
                   f"{v.get('nearest_caption', float('nan')):.3f} |"
                   for c, v in gz["by_category"].items()]  # fmt: skip
+        lines += _missed_prompts(gz["items"])
     return "\n".join(lines) + "\n"
+
+
+def _missed_prompts(items: list[dict]) -> list[str]:
+    """Prompts of the generalization set with a wrong sample: what a user would type, what it
+    should make, what it made (the evaluator's family of each sample)."""
+    missed = [it for it in items if it["accuracy"] < 1.0]
+    if not missed:
+        return []
+    lines = ["", f"Missed prompts ({len(missed)}; families of the samples as the evaluator "
+             "reads them):", "", "| prompt | category | wanted | generated | nearest caption |",
+             "|---|---|---|---|---|"]  # fmt: skip
+    for it in sorted(missed, key=lambda it: (it["category"], it["accuracy"], it["text"])):
+        made = ", ".join(f"{f} ×{n}" for f, n in Counter(it["predicted"]).most_common())
+        lines.append(
+            f"| {it['text']} | {it['category']} | {it['family']} | {made} | "
+            f"{it.get('nearest_caption_family', '-')} |"
+        )
+    return lines
 
 
 def goals(result: dict) -> dict:
