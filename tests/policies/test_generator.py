@@ -202,11 +202,8 @@ def test_word_dropout_acts_in_training_only():
     x, lengths = torch.randn(4, 10, 64), torch.tensor([10, 4, 7, 9])
 
     def loss(gen):
-        return float(
-            gen.training_loss(x, lengths, pooled, ctx, mask, torch.Generator().manual_seed(1))[
-                "diffusion"
-            ]
-        )
+        g = torch.Generator().manual_seed(1)
+        return float(gen.training_loss(x, lengths, pooled, ctx, mask, g)["diffusion"])
 
     assert loss(dropping) == loss(plain)  # both in eval mode
     dropping.train(), plain.train()
