@@ -114,3 +114,9 @@ def teacher_cmd(
         f"rgd train teacher: {res['status']} at iteration {res['iteration']}: "
         f"{_headline(res['last'])}; run: {res['run_dir']}"
     )
+    if res["best"]:
+        b = res["best"]
+        typer.echo(
+            f"best held-out success {b['summary']['success']:.2f} at iteration "
+            f"{b['iteration']}: {Path(res['run_dir']) / 'best_teacher.pt'}"
+        )

@@ -40,6 +40,7 @@ def test_sigterm_checkpoints_and_resume_continues(dataset, tmp_path):
                         "--stage2-iters", "0"], capture_output=True, text=True)  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert f"finished at iteration {stopped + 1}:" in r.stdout
+    assert "best held-out success" in r.stdout and (out / "best_teacher.pt").is_file()
     rows = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
     assert rows[-1]["iteration"] == stopped + 1
 

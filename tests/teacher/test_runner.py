@@ -86,6 +86,8 @@ def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_p
     assert filt["clips"] == 3 and filt["threshold"] == 0.6
     assert all({"e_key", "e_dof", "e", "kept"} <= set(r) for r in filt["all"])
     assert (tmp_path / "teacher.pt").is_file()
+    assert rows[-1]["eval/best"] is True  # the first evaluation is the best so far
+    assert json.loads((tmp_path / "best.json").read_text())["iteration"] == 3
     assert list((tmp_path / "tb").iterdir())
     from train.teacher.curves import clip_grid, load_rows, plot, plot_clips, table
 
@@ -145,3 +147,32 @@ def test_slowed_copies_join_the_training_clips_and_are_trained_on(dataset, tmp_p
     assert tr.lib_all.length[-1] == 2 * (tr.lib_all.length[names.index("squat")] - 1) + 1
     tr.iterate()
     tr.close()
+
+
+def test_the_best_evaluation_keeps_its_networks_through_resume(dataset, tmp_path):
+    from train.teacher.checkpoint import load_teacher
+
+    kw = {"eval_every": 0, "save_every": 100}
+    tr = TeacherTrainer(quick_config(dataset, tmp_path, **kw), Dist())
+    tr.iterate()
+    at_1 = {k: v.clone() for k, v in tr.policy.state_dict().items()}
+    assert tr.keep_best({"clips": 4, "success": 0.25, "tracked": 0.5})
+    tr.iterate()
+    assert not tr.keep_best({"clips": 4, "success": 0.25, "tracked": 0.5})  # a tie: earlier
+    assert not tr.keep_best({"clips": 4, "success": 0.0, "tracked": 0.9})  # success first
+    best = json.loads((tmp_path / "best.json").read_text())
+    assert best["iteration"] == 1 and best["key"] == [0.25, 0.5]
+    kept, _ = load_teacher(tmp_path / "best_teacher.pt")
+    for k, v in kept.state_dict().items():
+        assert torch.equal(v, at_1[k]), k
+    tr.save()
+    tr.close()
+
+    resumed = TeacherTrainer(quick_config(dataset, tmp_path, **kw), Dist(), resume=True)
+    assert not resumed.keep_best({"clips": 4, "success": 0.25, "tracked": 0.4})
+    assert resumed.keep_best({"clips": 4, "success": 0.25, "tracked": 0.75})  # tracked breaks it
+    assert json.loads((tmp_path / "best.json").read_text())["iteration"] == 2
+    resumed.close()
+    fresh = TeacherTrainer(quick_config(dataset, tmp_path, **kw), Dist())
+    assert not (tmp_path / "best.json").exists() and not (tmp_path / "best_teacher.pt").exists()
+    fresh.close()

@@ -6,13 +6,15 @@ and stage ``general``: PPO on the kept clips, warm-started from the first policy
 ``stage2_iters``. The run folder holds ``config.json`` (the resolved config), ``metrics.jsonl``
 (one line per iteration: return, every reward term, CAS, curriculum, env steps/s, losses,
 evaluations), ``tb/`` (the same as TensorBoard scalars), ``checkpoints/`` and
-``teacher.pt`` (the final networks).
+``teacher.pt`` (the final networks), and ``best_teacher.pt`` with ``best.json`` (the networks
+of the evaluation with the highest held-out success so far).
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+import os
 import signal
 import time
 from collections.abc import Callable
@@ -34,6 +36,7 @@ from train.teacher.evaluate import eval_latency, evaluate, filter_errors, teache
 from train.teacher.ppo import PPO, RolloutBuffer, gae
 
 Progress = Callable[[int, int, dict], None]
+BEST, BEST_TEACHER = "best.json", "best_teacher.pt"
 
 
 class TrainingStopped(RuntimeError):
@@ -108,6 +111,9 @@ class TeacherTrainer:
 
             cfg.save(self.run_dir / "config.json")
             self.writer = SummaryWriter(str(self.run_dir / "tb"))
+            if not resume:  # a new run in an old folder does not compete with its best
+                for name in (BEST, BEST_TEACHER):
+                    (self.run_dir / name).unlink(missing_ok=True)
 
     def _eval_library(self) -> MotionLibrary | None:
         if self.cfg.eval_every <= 0:
@@ -331,15 +337,34 @@ class TeacherTrainer:
                 self.writer.add_scalar(k, v, self.iteration)
         self.writer.flush()
 
-    def finish(self) -> Path | None:
-        if not self.dist.main:
-            return None
-        p = self.run_dir / "teacher.pt"
+    def _save_teacher(self, name: str) -> Path:
+        """The networks as ``load_teacher`` reads them (``teacher.pt``'s format)."""
+        p = self.run_dir / name
         torch.save({"net": self.cfg.net.model_dump(mode="json"),
                     "state_dict": self.policy.state_dict(), "iteration": self.iteration,
                     "env": self.cfg.env.model_dump(mode="json"), "kept": self.kept,
                     "exclude_families": list(self.cfg.exclude_families)}, p)  # fmt: skip
         return p
+
+    def keep_best(self, summary: dict) -> bool:
+        """``best_teacher.pt`` and ``best.json`` follow the evaluation with the highest
+        held-out success (ties: the larger tracked share, then the earlier iteration): PPO's
+        later checkpoints are often worse than an earlier one, and pruning would lose it."""
+        if not self.dist.main or not summary.get("clips"):
+            return False
+        key = [summary["success"], summary["tracked"]]
+        path = self.run_dir / BEST
+        if path.is_file() and json.loads(path.read_text())["key"] >= key:
+            return False
+        self._save_teacher(BEST_TEACHER)
+        best = {"iteration": self.iteration, "key": key, "summary": summary}
+        tmp = path.with_name(f".{BEST}.tmp")
+        tmp.write_text(json.dumps(best, indent=1) + "\n")
+        os.replace(tmp, path)
+        return True
+
+    def finish(self) -> Path | None:
+        return self._save_teacher("teacher.pt") if self.dist.main else None
 
     def close(self) -> None:
         self.env.close()
@@ -365,6 +390,7 @@ def run_train_teacher(
                     ev = trainer.evaluate()
                     if ev:
                         row.update({f"eval/{k}": v for k, v in ev.items() if v is not None})
+                        row["eval/best"] = trainer.keep_best(ev)
                 trainer.log(row)
                 if progress is not None and dist.main:
                     progress(it, cfg.total_iters, row)
@@ -378,9 +404,11 @@ def run_train_teacher(
     finally:
         trainer.close()
         close_dist(dist)
+    best_file = trainer.run_dir / BEST
+    best = json.loads(best_file.read_text()) if best_file.is_file() else None
     return {"status": status, "iteration": trainer.iteration, "stage": trainer.stage,
             "run_dir": str(trainer.run_dir), "teacher": str(final) if final else None,
-            "last": row}  # fmt: skip
+            "last": row, "best": best}  # fmt: skip
 
 
 __all__ = ["TrainingStopped", "run_train_teacher"]
