@@ -91,7 +91,7 @@ def teacher_cmd(
     """Train the privileged teacher: all clips, the error-based filter, the general teacher."""
     import train.teacher.config  # noqa: F401  (registers the presets)
     from sim.g1_motion import MotionFileError
-    from train.teacher.runner import InitMismatch, TrainingStopped, run_train_teacher
+    from train.teacher.runner import BEST_TEACHER, InitMismatch, TrainingStopped, run_train_teacher
 
     over = {"seed": seed, "stage1_iters": stage1_iters, "stage2_iters": stage2_iters,
             "init_from": init_from}  # fmt: skip
@@ -118,5 +118,5 @@ def teacher_cmd(
         b = res["best"]
         typer.echo(
             f"best held-out success {b['summary']['success']:.2f} at iteration "
-            f"{b['iteration']}: {Path(res['run_dir']) / 'best_teacher.pt'}"
+            f"{b['iteration']}: {Path(res['run_dir']) / BEST_TEACHER}"
         )

@@ -22,6 +22,13 @@ def _atomic_save(obj, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def atomic_write_json(obj, path: Path) -> None:
+    """JSON written whole or not at all (a pointer a crash must not leave half-written)."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(obj, indent=1) + "\n")
+    os.replace(tmp, path)
+
+
 def shared_path(ckpt_dir: Path, it: int) -> Path:
     return ckpt_dir / f"ckpt_{it:06d}.pt"
 
@@ -39,9 +46,7 @@ def save_shared(ckpt_dir: Path, it: int, state: dict, world: int, keep: int) -> 
     """Rank 0, after every rank saved its part: the shared file, then the pointer."""
     p = shared_path(ckpt_dir, it)
     _atomic_save(state, p)
-    tmp = ckpt_dir / f".{LATEST}.tmp"
-    tmp.write_text(json.dumps({"iteration": it, "file": p.name, "world": world}) + "\n")
-    os.replace(tmp, ckpt_dir / LATEST)
+    atomic_write_json({"iteration": it, "file": p.name, "world": world}, ckpt_dir / LATEST)
     _prune(ckpt_dir, keep)
     return p
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import signal
 import time
 from collections.abc import Callable
@@ -340,10 +339,10 @@ class TeacherTrainer:
     def _save_teacher(self, name: str) -> Path:
         """The networks as ``load_teacher`` reads them (``teacher.pt``'s format)."""
         p = self.run_dir / name
-        torch.save({"net": self.cfg.net.model_dump(mode="json"),
-                    "state_dict": self.policy.state_dict(), "iteration": self.iteration,
-                    "env": self.cfg.env.model_dump(mode="json"), "kept": self.kept,
-                    "exclude_families": list(self.cfg.exclude_families)}, p)  # fmt: skip
+        ck._atomic_save({"net": self.cfg.net.model_dump(mode="json"),
+                         "state_dict": self.policy.state_dict(), "iteration": self.iteration,
+                         "env": self.cfg.env.model_dump(mode="json"), "kept": self.kept,
+                         "exclude_families": list(self.cfg.exclude_families)}, p)  # fmt: skip
         return p
 
     def keep_best(self, summary: dict) -> bool:
@@ -357,10 +356,7 @@ class TeacherTrainer:
         if path.is_file() and json.loads(path.read_text())["key"] >= key:
             return False
         self._save_teacher(BEST_TEACHER)
-        best = {"iteration": self.iteration, "key": key, "summary": summary}
-        tmp = path.with_name(f".{BEST}.tmp")
-        tmp.write_text(json.dumps(best, indent=1) + "\n")
-        os.replace(tmp, path)
+        ck.atomic_write_json({"iteration": self.iteration, "key": key, "summary": summary}, path)
         return True
 
     def finish(self) -> Path | None:
