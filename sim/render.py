@@ -13,11 +13,26 @@ import numpy as np
 
 
 class Renderer:
-    """Renders a model/data pair from the tracking camera (or a free camera)."""
+    """Renders a model/data pair from the tracking camera (or a free camera).
+
+    Headless machines render in software (Mesa llvmpipe), where the model's 4096² shadow map
+    and 4x multisampling cost most of a frame: at 480x360 a frame took 113-119 ms with them
+    and 31-52 ms with a 2048² map and no multisampling, which look alike at that size. The
+    model's own settings are restored once the GL context exists.
+    """
 
     def __init__(
-        self, model: mujoco.MjModel, width: int = 640, height: int = 480, camera: str = "track"
+        self,
+        model: mujoco.MjModel,
+        width: int = 640,
+        height: int = 480,
+        camera: str = "track",
+        shadow_size: int = 2048,
+        multisamples: int = 0,
     ):
+        q = model.vis.quality
+        kept = (q.shadowsize, q.offsamples)
+        q.shadowsize, q.offsamples = min(shadow_size, kept[0]), multisamples
         try:
             self._r = mujoco.Renderer(model, height=height, width=width)
         except Exception as e:  # no GL context: say what to install
@@ -25,6 +40,8 @@ class Renderer:
                 f"offscreen rendering unavailable ({e}); on Debian/Ubuntu install "
                 "libegl1 libgl1 and set MUJOCO_GL=egl"
             ) from None
+        finally:
+            q.shadowsize, q.offsamples = kept
         self.camera = (
             camera if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) >= 0 else -1
         )

@@ -7,14 +7,16 @@ from pathlib import Path
 
 from pydantic import Field
 
+from rgd import protocol
 from rgd.config import RgdConfig
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
-from rgd.daemon.replay import read_log, render_video, summarize
+from rgd.daemon.replay import Session, read_log, render_video, summarize
 from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts, stack_args
 from rgd.protocol import DEFAULT_LCM_URL
 
 FALL_HEIGHT_M = 0.45
+VIDEO_LEAD_S = 0.5  # video starts this long before the daemon's first command
 
 
 class DemoConfig(RgdConfig):
@@ -61,7 +63,7 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
     # up to the stop: the daemon's exit sends damping and a standing robot then goes limp
     session = read_log(log).before(stop_us)
     summary = summarize(session)
-    video = render_video(session, cfg.out)
+    video = render_video(session.between(_video_start_us(session), None), cfg.out)
     if cfg.strip:
         from sim.render import frame_strip
 
@@ -92,6 +94,13 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
         "wall_s": round(time.monotonic() - t0, 1),
     }
     return out
+
+
+def _video_start_us(session: Session) -> int | None:
+    """Shortly before the daemon's first command: until then the sim holds the robot still
+    while the daemon loads (11 of a 20 s session on a quiet machine), which the video skips."""
+    first = session.first_stamp(protocol.LOWCMD)
+    return None if first is None else first - int(VIDEO_LEAD_S * 1e6)
 
 
 def format_demo(d: dict) -> str:

@@ -38,15 +38,25 @@ class Session:
     def of(self, channel: str) -> list:
         return self.msgs.get(channel, [])
 
-    def before(self, stamp_us: int) -> Session:
-        """The messages logged before ``stamp_us`` (e.g. up to the moment a tool asked the
-        daemon to stop: its exit sends damping and the robot goes limp after that)."""
+    def between(self, start_us: int | None = None, stop_us: int | None = None) -> Session:
+        """The messages logged in [``start_us``, ``stop_us``), either end open when None
+        (e.g. up to the moment a tool asked the daemon to stop: its exit sends damping and
+        the robot goes limp after that)."""
         out = Session(self.path, undecodable=Counter(self.undecodable))
         for ch, stamps in self.stamps.items():
-            n = int(np.searchsorted(np.asarray(stamps), stamp_us))
-            out.msgs[ch], out.stamps[ch] = self.msgs[ch][:n], stamps[:n]
-            out.counts[ch] = n
+            t = np.asarray(stamps)
+            lo = 0 if start_us is None else int(np.searchsorted(t, start_us))
+            hi = len(stamps) if stop_us is None else int(np.searchsorted(t, stop_us))
+            out.msgs[ch], out.stamps[ch] = self.msgs[ch][lo:hi], stamps[lo:hi]
+            out.counts[ch] = len(out.stamps[ch])
         return out
+
+    def before(self, stamp_us: int) -> Session:
+        return self.between(None, stamp_us)
+
+    def first_stamp(self, channel: str) -> int | None:
+        stamps = self.stamps.get(channel)
+        return stamps[0] if stamps else None
 
 
 def read_log(path: str | Path) -> Session:

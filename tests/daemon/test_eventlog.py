@@ -88,7 +88,7 @@ def test_off_when_no_path():
     w.close()
 
 
-def test_a_session_cut_before_a_stamp_keeps_only_what_was_logged_before(tmp_path):
+def test_a_session_cut_to_a_window_keeps_only_what_was_logged_in_it(tmp_path):
     import lcm_types as T
     from rgd import protocol
     from rgd.daemon.replay import read_log
@@ -105,3 +105,7 @@ def test_a_session_cut_before_a_stamp_keeps_only_what_was_logged_before(tmp_path
     assert [m.seq for m in cut.of(protocol.STATUS)] == list(range(6))
     assert cut.stamps[protocol.STATUS][-1] == 1500 and cut.counts[protocol.STATUS] == 6
     assert len(s.of(protocol.STATUS)) == 10  # the original is untouched
+    mid = s.between(1300, 1600)
+    assert [m.seq for m in mid.of(protocol.STATUS)] == [3, 4, 5]
+    assert mid.counts[protocol.STATUS] == 3 and mid.first_stamp(protocol.STATUS) == 1300
+    assert s.between(1750).counts[protocol.STATUS] == 2 and s.first_stamp("UNKNOWN") is None
