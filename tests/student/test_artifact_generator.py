@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -47,6 +48,19 @@ def test_it_trains_without_an_autoencoder_and_ships_the_generator_as_is(on_shipp
         assert new[k] == src[k]
     assert new["training_config"]["generator_artifact"] == src["name"]
     assert new["student"]["kind"] == "diffusion"
+
+
+def test_a_student_artifact_passes_its_generator_origin_on(on_shipped, shipped, tmp_path):
+    """A student shipped beside a student artifact's generator (as S6 beside S5's) names
+    the language-side artifact the generator came from, and the copies it went through."""
+    out, res = on_shipped
+    again = export_student(out, out=tmp_path / "again", generator=res["artifact"])
+    first = json.loads((Path(res["artifact"]) / MANIFEST_FILE).read_text())
+    tc = json.loads((again / MANIFEST_FILE).read_text())["training_config"]
+    src = json.loads((shipped / MANIFEST_FILE).read_text())
+    assert tc["generator_artifact"] == src["name"] and tc["generator"] == str(res["artifact"])
+    assert tc["generator_run"] == first["training_config"]["generator_run"]
+    assert tc["generator_via"] == [first["name"]]
 
 
 def test_another_generator_is_refused_by_its_hash(on_shipped, tmp_path):

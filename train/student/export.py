@@ -63,6 +63,25 @@ def load_student(path: str | Path) -> tuple[torch.nn.Module, dict]:
     return student.eval(), blob
 
 
+def _generator_provenance(lang: dict) -> dict:
+    """Where the generator of artifact ``lang`` (its manifest) was trained. An artifact that
+    itself shipped a generator copied from another artifact (a student's, e.g. the shipped
+    default) passes that origin on, so the chain names the language run, not the last copy."""
+    ltc = lang.get("training_config") or {}
+    if "generator_run" in ltc:  # a copy of a copy
+        return {
+            "generator_artifact": ltc.get("generator_artifact"),
+            "generator_run": ltc["generator_run"],
+            "generator_step": ltc.get("generator_step"),
+            "generator_via": [*ltc.get("generator_via", []), lang["name"]],
+        }
+    return {
+        "generator_artifact": lang["name"],
+        "generator_run": ltc.get("generator"),
+        "generator_step": ltc.get("generator_step"),
+    }
+
+
 def export_student(
     run_dir: str | Path,
     out: str | Path | None = None,
@@ -95,8 +114,7 @@ def export_student(
         ltc = lang.get("training_config") or {}
         src_held = ltc.get("excluded_families") or {}
         training.update(
-            generator=gen_src, generator_artifact=lang["name"],
-            generator_run=ltc.get("generator"), generator_step=ltc.get("generator_step"),
+            generator=gen_src, **_generator_provenance(lang),
             autoencoder_run=training["autoencoder_run"] or ltc.get("autoencoder_run"),
         )  # fmt: skip
         held.update(autoencoder=list(src_held.get("autoencoder", [])),
