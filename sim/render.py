@@ -17,7 +17,7 @@ class Renderer:
 
     Headless machines render in software (Mesa llvmpipe), where the model's 4096² shadow map
     and 4x multisampling cost most of a frame: at 480x360 a frame took 113-119 ms with them
-    and 31-52 ms with a 2048² map and no multisampling, which look alike at that size. The
+    and 44 ms with a 2048² map and no multisampling, which look alike at that size. The
     model's own settings are restored once the GL context exists.
     """
 
