@@ -8,12 +8,12 @@ nothing else is needed to resume to the same state.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from train.atomic import atomic_json, atomic_save  # noqa: F401  (re-exported)
 from train.language.config import RESUMABLE_FIELDS
 
 LATEST = "latest.json"
@@ -22,22 +22,6 @@ CKPT_DIR = "checkpoints"
 
 class ConfigMismatch(ValueError):
     """A checkpoint made with another config; the message names every differing field."""
-
-
-def atomic_save(obj: Any, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-    return path
-
-
-def atomic_json(obj: Any, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
-    return path
 
 
 def ckpt_path(run_dir: Path, step: int) -> Path:

@@ -263,7 +263,7 @@ class StudentTrainer:
 
     def finish(self) -> Path:
         p = self.run_dir / STUDENT_FILE
-        ck._atomic_save(
+        ck.atomic_save(
             {"net": self.cfg.net.model_dump(mode="json"), "state_dict": self.student.state_dict(),
              "iteration": self.iteration, "layout": layout_manifest(),
              "train_config": self.cfg.model_dump(mode="json"), "data_hash": self.data_hash,

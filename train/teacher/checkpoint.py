@@ -8,25 +8,13 @@ full state, its RNGs), so ``--resume`` continues exactly where the run stopped.
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import torch
 
+from train.atomic import atomic_json, atomic_save  # noqa: F401  (re-exported)
+
 LATEST = "latest.json"
-
-
-def _atomic_save(obj, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-
-
-def atomic_write_json(obj, path: Path) -> None:
-    """JSON written whole or not at all (a pointer a crash must not leave half-written)."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=1) + "\n")
-    os.replace(tmp, path)
 
 
 def shared_path(ckpt_dir: Path, it: int) -> Path:
@@ -39,14 +27,14 @@ def rank_path(ckpt_dir: Path, it: int, rank: int) -> Path:
 
 def save_rank(ckpt_dir: Path, it: int, rank: int, state: dict) -> None:
     ckpt_dir.mkdir(parents=True, exist_ok=True)
-    _atomic_save(state, rank_path(ckpt_dir, it, rank))
+    atomic_save(state, rank_path(ckpt_dir, it, rank))
 
 
 def save_shared(ckpt_dir: Path, it: int, state: dict, world: int, keep: int) -> Path:
     """Rank 0, after every rank saved its part: the shared file, then the pointer."""
     p = shared_path(ckpt_dir, it)
-    _atomic_save(state, p)
-    atomic_write_json({"iteration": it, "file": p.name, "world": world}, ckpt_dir / LATEST)
+    atomic_save(state, p)
+    atomic_json({"iteration": it, "file": p.name, "world": world}, ckpt_dir / LATEST)
     _prune(ckpt_dir, keep)
     return p
 

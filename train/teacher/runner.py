@@ -339,7 +339,7 @@ class TeacherTrainer:
     def _save_teacher(self, name: str) -> Path:
         """The networks as ``load_teacher`` reads them (``teacher.pt``'s format)."""
         p = self.run_dir / name
-        ck._atomic_save({"net": self.cfg.net.model_dump(mode="json"),
+        ck.atomic_save({"net": self.cfg.net.model_dump(mode="json"),
                          "state_dict": self.policy.state_dict(), "iteration": self.iteration,
                          "env": self.cfg.env.model_dump(mode="json"), "kept": self.kept,
                          "exclude_families": list(self.cfg.exclude_families)}, p)  # fmt: skip
@@ -356,7 +356,7 @@ class TeacherTrainer:
         if path.is_file() and json.loads(path.read_text())["key"] >= key:
             return False
         self._save_teacher(BEST_TEACHER)
-        ck.atomic_write_json({"iteration": self.iteration, "key": key, "summary": summary}, path)
+        ck.atomic_json({"iteration": self.iteration, "key": key, "summary": summary}, path)
         return True
 
     def finish(self) -> Path | None:
