@@ -208,7 +208,7 @@ class SimBridge:
                 "undecodable": link.undecodable,
             },
             "latency_ms": _pct(s.latency_ms),
-            "injected_delay_ms": _pct(s.injected_ms),
+            "injected_delay_ms": _pct(s.injected_ms, (10, 50, 90, 99)),
             "state_to_applied_ms": _pct(s.loop_ms),
         }
         if pacer is not None:

@@ -70,13 +70,16 @@ def test_latency_window_and_motor_timeout(lcm_netns, spawn):
     late_ms = summary["period_error_max_ms"]
     assert lat_ms.min() >= 17.0 and lat_ms.max() <= 31.0 + 1.0 + late_ms, (lat_ms, late_ms)
     assert lat_ms.max() - lat_ms.min() > 6.0, "delays should spread over the window"
-    assert np.percentile(lat_ms, 10) < 22.0 and np.percentile(lat_ms, 90) > 26.0
+    # Spread over the window, U(18, 30): p10 19.2, p90 28.8. Judged on the sim's own draws, since
+    # a loaded host shifts end-to-end figures by however late either process woke.
+    assert injected["p10"] < 21.0 and injected["p90"] > 27.0, injected
+    assert 21.0 < injected["p50"] < 27.0, injected
 
     # motor timeout: damping within 0.1 s of the last command's arrival
     damp = [s for s in got if s.motor_mode == MotorMode.DAMPING]
     assert damp, "motors never fell back to damping"
     t_damp = damp[0].utime / 1e6
-    assert 0.05 < t_damp - t_last_pub <= 0.1 + 0.01
+    assert 0.05 < t_damp - t_last_pub <= 0.1 + 0.01 + late_ms / 1e3
     following = [s for s in got if s.cmd_applied_seq > 0 and s.utime / 1e6 < t_last_pub]
     assert following and all(s.motor_mode == MotorMode.NORMAL for s in following)
     assert summary["commands"]["applied"] >= 140

@@ -22,9 +22,10 @@ from rgd.cli import app, load_commands
 from rgd.daemon.client import EVENT_NAMES, Client
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log
-from rgd.machine_probe import NOISY_STEAL_PCT, cpu_times, steal_pct
+from rgd.machine_probe import NOISY_STEAL_PCT, MachineWitness, cpu_times, steal_pct
 from tests.conftest import rgd_exe, wait_for
 from tests.lcm_helpers import Peer
+from tests.witness import assert_machine_stall_explains
 
 pytestmark = pytest.mark.lcm
 TICK = 0.02
@@ -155,8 +156,10 @@ def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifac
 
 
 def test_second_daemon_refused(lcm_netns, random_artifacts):
-    with DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
+    witness = MachineWitness()
+    with witness, DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
         d.wait_state("IDLE", timeout=90)
+        t0 = time.monotonic()
         # it refuses before importing torch (test_refuse_second_controller.py); niced so its
         # Python start and artifact hashing cannot starve the running sim on 2 loaded cores
         second = [*rgd_exe(), "serve", "--artifacts", random_artifacts, "--lcm-url", lcm_netns]
@@ -166,11 +169,13 @@ def test_second_daemon_refused(lcm_netns, random_artifacts):
             text=True,
             timeout=60,
         )
-        assert r.returncode == 1
-        assert "another controller" in r.stderr
         st = d.client.status()
-        assert st.state_name == "IDLE", (st.fault_reason, st.last_transition)
+        t1 = time.monotonic()
         assert d.stop() == 0
+    assert r.returncode == 1
+    assert "another controller" in r.stderr
+    if st.state_name != "IDLE":  # a host freeze meanwhile ages the state: damping is right
+        assert_machine_stall_explains(st, witness, t0, t1)
 
 
 def test_corrupt_manifest_refused_naming_field(tmp_path, random_artifacts):

@@ -15,10 +15,12 @@ import pytest
 import lcm_types as T
 from rgd.daemon.harness import wait_prompt_end
 from rgd.machine_probe import MachineWitness
-from tests.faults.rig import CTRL_URL, ROBOT_URL, TICK, Rig, record, rgd
+from tests.faults.rig import CTRL_URL, ROBOT_URL, TICK, Rig, lateness, record, rgd
+from tests.witness import assert_machine_stall_explains, misses_explained
 
 pytestmark = [pytest.mark.lcm, pytest.mark.faults]
 DAMP = T.status_t.DAMP
+SIM_TICK = 0.002  # rgd sim publishes lowstate at 500 Hz
 
 
 def is_damp(s) -> bool:
@@ -30,20 +32,9 @@ def only_a_machine_stall(s, machine: MachineWitness, t0: float, t1: float, rig: 
     as the safety layer's answer to a host freeze that the independent probes saw too
     (``rgd.machine_probe``)."""
     for a, b, f in rig.startup_faults:
-        _machine_stall_explains(f, machine, a, b)
+        assert_machine_stall_explains(f, machine, a, b)
     if s is not None:
-        _machine_stall_explains(s, machine, t0, t1)
-
-
-def _machine_stall_explains(s, machine: MachineWitness, t0: float, t1: float) -> None:
-    assert s.fault_reason.startswith(("stale state", "watchdog", "robot motors in damping")), (
-        s.fault_reason
-    )
-    gaps = machine.result["gaps"] if machine.result else []
-    assert machine.stalls_near(t1, before_s=t1 - t0, after_s=0.0), (
-        f"{s.fault_reason}, with no machine stall; probes in the window: "
-        f"{[g for g in gaps if t0 <= g[0] <= t1]}"
-    )
+        assert_machine_stall_explains(s, machine, t0, t1)
 
 
 def test_sim_killed_mid_motion(lcm_netns, random_artifacts):
@@ -57,11 +48,14 @@ def test_sim_killed_mid_motion(lcm_netns, random_artifacts):
         time.sleep(0.2)
         last_state = max(m.utime for _, m in rig.lowstates()) / 1e6
         t_damp = rig.first_damping_after(last_state)
+        cmd_stamps = [c.utime / 1e6 for _, c in rig.lowcmds()]
         evs = wait_prompt_end(rig.client, pid, 2)
     assert s is not None and s.fault_reason.startswith("stale state")
     dt = t_damp - last_state
     record("sim killed mid-motion", f"DAMP ({s.fault_reason})", dt)
-    assert dt <= 3 * TICK + TICK + 0.005  # stale after 3 ticks, detected at the next tick
+    # stale after 3 ticks, detected at the next tick (plus however late the daemon's ticks were)
+    late = lateness(cmd_stamps, TICK, last_state, t_damp)
+    assert dt <= 3 * TICK + TICK + 0.005 + late, (dt, late)
     assert [e.kind for e in evs][-1] == T.prompt_event_t.PREEMPTED
 
 
@@ -82,7 +76,9 @@ def test_daemon_killed_sim_motor_timeout(lcm_netns, random_artifacts):
     assert damp, "the robot never fell back to damping"
     dt = damp[0].utime / 1e6 - t_last_cmd
     record("daemon killed", "robot motors DAMPING (motor timeout 0.2 s)", dt)
-    assert 0.15 <= dt <= 0.2 + 0.03  # timeout counted from the last command's arrival
+    # timeout counted from the last command's arrival (plus however late the sim's ticks were)
+    late = lateness([s.utime / 1e6 for s in states], SIM_TICK, t_last_cmd, t_last_cmd + dt)
+    assert 0.15 <= dt <= 0.2 + 0.03 + late, (dt, late)
 
 
 def test_sim_restarted_needs_reset(lcm_netns, random_artifacts):
@@ -240,16 +236,21 @@ def test_disk_full_for_log(lcm_netns, random_artifacts, tmp_path):
         f'mount -t tmpfs -o size=256k tmpfs "{log_dir}" && exec "$@"',
         "sh",
     )
-    with Rig(random_artifacts, log_dir=log_dir, serve_prefix=prefix) as rig:
+    machine = MachineWitness()
+    with machine, Rig(random_artifacts, log_dir=log_dir, serve_prefix=prefix) as rig:
         before = rig.status()
+        t0 = time.monotonic()
         s = rig.wait_status(lambda s: s.logging.startswith("stopped"), 10)
         time.sleep(1.0)
         after = rig.status()
+        t1 = time.monotonic()
     assert s is not None, "log never reported stopping"
     record("disk full for the log", f"loop unaffected; status logging: {s.logging!r}")
     assert "space" in s.logging
     assert after.state_name == "IDLE"
-    assert after.deadline_misses - before.deadline_misses <= 2  # a busy machine may miss one
+    # a busy machine may miss one or two; more only where the probes saw the host stall
+    missed = after.deadline_misses - before.deadline_misses
+    assert missed <= 2 + misses_explained(machine, t0, t1, TICK), (missed, machine.result)
     assert after.loop_rate_hz == pytest.approx(50.0, abs=1.5)
 
 

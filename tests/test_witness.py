@@ -1,0 +1,23 @@
+"""Test-side judges of real-time outcomes: loop lateness from stamps, misses a stall explains."""
+
+from __future__ import annotations
+
+from rgd.machine_probe import MachineWitness
+from tests.faults.rig import lateness
+from tests.witness import misses_explained
+
+
+def test_lateness_sums_what_each_gap_exceeds_the_period():
+    on_time = [0.0, 0.02, 0.04, 0.06, 0.08]
+    assert lateness(on_time, 0.02, 0.0, 0.08) < 1e-9
+    late = [0.0, 0.02, 0.075, 0.095, 0.135]  # one wake-up 35 ms late, one 20 ms
+    assert abs(lateness(late, 0.02, 0.0, 0.135) - 0.055) < 1e-9
+    assert abs(lateness(late, 0.02, 0.0, 0.08) - 0.035) < 1e-9  # only the window's own gaps
+
+
+def test_misses_need_a_witnessed_stall_in_the_window():
+    w = MachineWitness()
+    w.result = {"gaps": [[10.0, 0.045], [30.0, 0.005]]}
+    assert misses_explained(w, 9.0, 11.0, 0.02) == 4  # 45 ms: ceil(2.25) + 1 deadlines
+    assert misses_explained(w, 29.0, 31.0, 0.02) == 0  # 5 ms is under half a period
+    assert misses_explained(w, 12.0, 20.0, 0.02) == 0

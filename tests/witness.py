@@ -1,0 +1,28 @@
+"""Judging real-time outcomes against ``rgd.machine_probe``'s independent witness: a fault or a
+missed deadline where none is expected passes only when the probes saw the machine stall too."""
+
+from __future__ import annotations
+
+import math
+
+from rgd.machine_probe import MachineWitness
+
+# faults the safety layer raises when the host takes the CPU from the loop or the sim
+STALL_FAULTS = ("stale state", "watchdog", "robot motors in damping")
+
+
+def assert_machine_stall_explains(s, machine: MachineWitness, t0: float, t1: float) -> None:
+    """Status ``s`` (a fault in [t0, t1]) is the answer to a host freeze the probes saw."""
+    assert s.fault_reason.startswith(STALL_FAULTS), s.fault_reason
+    gaps = machine.result["gaps"] if machine.result else []
+    assert machine.stalls_near(t1, before_s=t1 - t0, after_s=0.0), (
+        f"{s.fault_reason}, with no machine stall; probes in the window: "
+        f"{[g for g in gaps if t0 <= g[0] <= t1]}"
+    )
+
+
+def misses_explained(machine: MachineWitness, t0: float, t1: float, period: float) -> int:
+    """Deadline misses of a ``period`` loop that the stalls witnessed in [t0, t1] account for
+    (a stall of length g can cost ceil(g / period) + 1 deadlines)."""
+    stalls = machine.stalls_near(t1, before_s=t1 - t0, after_s=0.0, min_ms=period * 1e3 / 2)
+    return sum(math.ceil(g / period) + 1 for _, g in stalls)
