@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from rgd.daemon.client import Client, NoDaemon
+from rgd.procutil import die_with_parent
 from rgd.protocol import DEFAULT_LCM_URL
 
 
@@ -68,7 +69,8 @@ class DaemonProcess:
             stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE,
             text=True,
-            start_new_session=True,
+            start_new_session=True,  # a terminal's Ctrl-C reaches us; we stop it in order
+            preexec_fn=die_with_parent,  # and a killed `rgd demo` does not leave it running
         )
         self._err: list[str] = []
         self._reader = threading.Thread(target=self._drain_stderr, daemon=True)

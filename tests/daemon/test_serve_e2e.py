@@ -178,6 +178,39 @@ def test_second_daemon_refused(lcm_netns, random_artifacts):
         assert_machine_stall_explains(st, witness, t0, t1)
 
 
+def _running(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _children(pid: int) -> list[int]:
+    path = Path(f"/proc/{pid}/task/{pid}/children")
+    return [int(c) for c in path.read_text().split()] if path.exists() else []
+
+
+def test_a_killed_owner_takes_its_daemon_and_sim_along(lcm_netns, random_artifacts):
+    """`rgd demo`, `rgd latency` or a test SIGKILLed mid-run leave no daemon or sim behind."""
+    owner = (
+        "import sys, time\n"
+        "from rgd.daemon.harness import DaemonProcess\n"
+        f"d = DaemonProcess({random_artifacts!r}, {lcm_netns!r}, sim_args=('--gantry',))\n"
+        "d.__enter__(); d.wait_state('IDLE', timeout=90)\n"
+        "print(d.proc.pid, flush=True); time.sleep(600)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", owner], stdout=subprocess.PIPE, text=True)
+    try:
+        daemon = int(p.stdout.readline())
+        sims = _children(daemon)
+        assert _running(daemon) and sims
+    finally:
+        p.kill()
+        p.wait()
+    assert wait_for(lambda: not any(map(_running, [daemon, *sims])), 20.0), "left running"
+
+
 def test_corrupt_manifest_refused_naming_field(tmp_path, random_artifacts):
     bad = tmp_path / "bad"
     shutil.copytree(random_artifacts, bad)
