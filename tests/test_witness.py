@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 from rgd.machine_probe import MachineWitness
-from tests.faults.rig import lateness
-from tests.witness import misses_explained
+from tests.witness import lateness, misses_explained
 
 
 def test_lateness_sums_what_each_gap_exceeds_the_period():

@@ -1,5 +1,6 @@
-"""Judging real-time outcomes against ``rgd.machine_probe``'s independent witness: a fault or a
-missed deadline where none is expected passes only when the probes saw the machine stall too."""
+"""Judging real-time outcomes: against ``rgd.machine_probe``'s independent witness (a fault or a
+missed deadline where none is expected passes only when the probes saw the machine stall too),
+and against how late the reacting loop itself ran (``lateness``)."""
 
 from __future__ import annotations
 
@@ -26,3 +27,11 @@ def misses_explained(machine: MachineWitness, t0: float, t1: float, period: floa
     (a stall of length g can cost ceil(g / period) + 1 deadlines)."""
     stalls = machine.stalls_near(t1, before_s=t1 - t0, after_s=0.0, min_ms=period * 1e3 / 2)
     return sum(math.ceil(g / period) + 1 for _, g in stalls)
+
+
+def lateness(stamps: list[float], period: float, t0: float, t1: float) -> float:
+    """How late a periodic sender ran in [t0, t1] [s]: the sum of each gap between its
+    consecutive messages beyond one period, from the sender's own stamps. A reaction that
+    takes N periods on an on-time loop takes at most that much longer on a loaded host."""
+    ts = sorted(t for t in stamps if t0 - period <= t <= t1)
+    return float(sum(max(0.0, b - a - period) for a, b in zip(ts[:-1], ts[1:], strict=True)))

@@ -22,6 +22,7 @@ from rgd.cli import app, load_commands
 from rgd.daemon.client import EVENT_NAMES, Client
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log
+from rgd.daemon.soak import descendants
 from rgd.machine_probe import NOISY_STEAL_PCT, MachineWitness, cpu_times, steal_pct
 from tests.conftest import rgd_exe, wait_for
 from tests.lcm_helpers import Peer
@@ -186,11 +187,6 @@ def _running(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def _children(pid: int) -> list[int]:
-    path = Path(f"/proc/{pid}/task/{pid}/children")
-    return [int(c) for c in path.read_text().split()] if path.exists() else []
-
-
 def test_a_killed_owner_takes_its_daemon_and_sim_along(lcm_netns, random_artifacts):
     """`rgd demo`, `rgd latency` or a test SIGKILLed mid-run leave no daemon or sim behind."""
     owner = (
@@ -203,12 +199,12 @@ def test_a_killed_owner_takes_its_daemon_and_sim_along(lcm_netns, random_artifac
     p = subprocess.Popen([sys.executable, "-c", owner], stdout=subprocess.PIPE, text=True)
     try:
         daemon = int(p.stdout.readline())
-        sims = _children(daemon)
-        assert _running(daemon) and sims
+        kids = descendants(daemon)  # its sim and generator worker
+        assert _running(daemon) and kids
     finally:
         p.kill()
         p.wait()
-    assert wait_for(lambda: not any(map(_running, [daemon, *sims])), 20.0), "left running"
+    assert wait_for(lambda: not any(map(_running, [daemon, *kids])), 20.0), "left running"
 
 
 def test_corrupt_manifest_refused_naming_field(tmp_path, random_artifacts):

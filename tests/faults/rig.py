@@ -47,14 +47,6 @@ def write_results() -> None:
                 f.write(json.dumps(r) + "\n")
 
 
-def lateness(stamps: list[float], period: float, t0: float, t1: float) -> float:
-    """How late a periodic sender ran in [t0, t1] [s]: the sum of each gap between its
-    consecutive messages beyond one period, from the sender's own stamps. A reaction that
-    takes N periods on an on-time loop takes at most that much longer on a loaded host."""
-    ts = sorted(t for t in stamps if t0 - period <= t <= t1)
-    return float(sum(max(0.0, b - a - period) for a, b in zip(ts[:-1], ts[1:], strict=True)))
-
-
 def rgd(*args: str) -> list[str]:
     return [sys.executable, "-m", "rgd.cli", *args]
 

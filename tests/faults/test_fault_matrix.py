@@ -15,8 +15,8 @@ import pytest
 import lcm_types as T
 from rgd.daemon.harness import wait_prompt_end
 from rgd.machine_probe import MachineWitness
-from tests.faults.rig import CTRL_URL, ROBOT_URL, TICK, Rig, lateness, record, rgd
-from tests.witness import assert_machine_stall_explains, misses_explained
+from tests.faults.rig import CTRL_URL, ROBOT_URL, TICK, Rig, record, rgd
+from tests.witness import STALL_FAULTS, assert_machine_stall_explains, lateness, misses_explained
 
 pytestmark = [pytest.mark.lcm, pytest.mark.faults]
 DAMP = T.status_t.DAMP
@@ -283,7 +283,7 @@ def test_cpu_contention(lcm_netns, random_artifacts):
         s, before, after = _contended(rig)
     record("CPU contention (2 busy processes)", _contention_outcome(s, before, after))
     if s is not None:  # at normal priority the hogs can keep the loop waiting for a core
-        assert s.fault_reason.startswith(("stale state", "robot motors in damping", "watchdog"))
+        assert s.fault_reason.startswith(STALL_FAULTS)
     assert after.jitter_p99_ms >= 0 and after.loop_rate_hz > 0
 
 
