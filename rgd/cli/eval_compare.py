@@ -99,6 +99,7 @@ def ablations_cmd(
     heldout: Annotated[
         str | None, typer.Option("--heldout", help="Comma-separated held-out families.")
     ] = None,
+    heldout_split: Annotated[str | None, typer.Option(help=_A("heldout_split"))] = None,
     ddim_steps: Annotated[
         str | None, typer.Option(help="Comma-separated DDIM step counts of the curve.")
     ] = None,
@@ -128,6 +129,7 @@ def ablations_cmd(
     fams = parse_families(heldout) if heldout else None
     over = {"diffusion_artifacts": diffusion_artifacts, "mlp_artifacts": mlp_artifacts,
             "data": data, "split": split, "clips": clips, "heldout_families": fams,
+            "heldout_split": heldout_split,
             "ddim_steps": _ints(ddim_steps), "experts": _ints(experts), "cas": cas,
             "latency_iters": latency_iters,
             "teacher_preset": teacher_preset, "teacher_iters": teacher_iters, "head": head,

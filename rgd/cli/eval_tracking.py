@@ -27,6 +27,18 @@ def _config(kind: str, preset: str, over: dict):
         fail(f"invalid options: {e}")
 
 
+def _families(text: str | None) -> tuple[str, ...] | None:
+    from train.data.heldout import parse_families
+
+    return parse_families(text) if text else None
+
+
+def _where(res: dict) -> str:
+    """The clips a table covers: the split, and the families if only some were tracked."""
+    fams = res.get("only_families")
+    return f"{res['split']}: {', '.join(fams)}" if fams else res["split"]
+
+
 def _echo(quiet: bool):
     from rich.console import Console
 
@@ -53,6 +65,9 @@ def tracking_cmd(
     artifacts: Annotated[str, typer.Option(help=_H("artifacts"))],
     data: Annotated[str | None, typer.Option(help=_H("data"))] = None,
     split: Annotated[str | None, typer.Option(help=_H("split"))] = None,
+    families: Annotated[
+        str | None, typer.Option(help="Comma-separated motion families: only their clips.")
+    ] = None,
     through_lcm: Annotated[bool, typer.Option("--through-lcm", help=_H("through_lcm"))] = False,
     clips: Annotated[int | None, typer.Option(help=_H("clips"))] = None,
     json_path: Annotated[str | None, typer.Option("--json", help=_H("json_path"))] = None,
@@ -77,6 +92,7 @@ def tracking_cmd(
     from train.student.latents import LatentError
 
     over = {"artifacts": artifacts, "data": data, "split": split, "through_lcm": through_lcm,
+            "families": _families(families),
             "clips": clips, "json_path": json_path, "video_dir": video_dir, "latents": latents,
             "autoencoder": autoencoder, "reference": reference, "retarget": retarget,
             "seed": seed, "sim_seed": sim_seed, "gantry": gantry or None, "start": start,
@@ -90,7 +106,7 @@ def tracking_cmd(
         fail(str(e))
     except (RuntimeError, TimeoutError) as e:
         fail(f"tracking evaluation failed: {e}", code=1)
-    title = f"tracking: {res['artifact_name']} ({res['student']}, {res['mode']}, {res['split']})"
+    title = f"tracking: {res['artifact_name']} ({res['student']}, {res['mode']}, {_where(res)})"
     _report(res, title, cfg.json_path)
 
 
@@ -102,6 +118,9 @@ def teacher_cmd(
     teacher: Annotated[str, typer.Option(help=_HT("teacher"))],
     data: Annotated[str | None, typer.Option(help=_HT("data"))] = None,
     split: Annotated[str | None, typer.Option(help=_HT("split"))] = None,
+    families: Annotated[
+        str | None, typer.Option(help="Comma-separated motion families: only their clips.")
+    ] = None,
     clips: Annotated[int | None, typer.Option(help=_HT("clips"))] = None,
     physics: Annotated[str | None, typer.Option(help=_HT("physics"))] = None,
     latency_ms: Annotated[str | None, typer.Option("--latency", help=_HT("latency_ms"))] = None,
@@ -116,6 +135,7 @@ def teacher_cmd(
     from sim.g1_motion import MotionFileError
 
     over = {"teacher": teacher, "data": data, "split": split, "clips": clips,
+            "families": _families(families),
             "physics": physics, "latency_ms": latency_ms, "json_path": json_path,
             "video_dir": video_dir}  # fmt: skip
     cfg = _config("eval.teacher", preset, over)
@@ -126,4 +146,4 @@ def teacher_cmd(
     except (FileNotFoundError, MotionFileError, ValidationError, KeyError) as e:
         fail(str(e))
     hz = f"{res['physics_dt'] * 1e3:g} ms, {res['lowlevel_hz']:g} Hz"
-    _report(res, f"tracking: teacher {res['teacher']} ({res['split']}, {hz})", cfg.json_path)
+    _report(res, f"tracking: teacher {res['teacher']} ({_where(res)}, {hz})", cfg.json_path)

@@ -66,3 +66,19 @@ def test_teacher_cli_excludes_and_refuses_to_resume_with_another_exclusion(data,
     assert torch.load(out / "teacher.pt", weights_only=False)["exclude_families"] == ["wave"]
     r = _teacher(data, out, "--resume", "--exclude-families", "squat")
     assert r.returncode == 2 and "exclude_families=['wave']" in r.stderr, r.stderr[-1500:]
+
+
+def test_families_keeps_only_theirs_and_all_spans_every_split(data):
+    lib = MotionLibrary.from_dir(data, "all", families=("squat", "wave"))
+    assert sorted(lib.names) == ["squat", "squat_01", "wave", "wave_test"]
+    assert MotionLibrary.from_dir(data, "test", families=("wave",)).names == ["wave_test"]
+    with pytest.raises(MotionFileError, match=r"no clips of the families \['spin'\].*squat"):
+        MotionLibrary.from_dir(data, "train", families=("spin",))
+
+
+def test_a_split_the_data_does_not_list_is_refused_not_read_as_every_clip(data):
+    with pytest.raises(MotionFileError, match=r"no split 'tset' \(it lists test, train; or 'all'"):
+        MotionLibrary.from_dir(data, "tset")
+    (data / "g1" / "test.txt").unlink()
+    (data / "g1" / "train.txt").unlink()  # a folder without listings: every clip, as before
+    assert len(MotionLibrary.from_dir(data, "test").names) == 5

@@ -48,6 +48,21 @@ def test_in_process_writes_well_formed_json_and_the_table(quick_artifacts, eval_
     assert "E_mpkpe" in r.stdout and "squat_test" in r.stdout and "wave_test" in r.stdout
 
 
+def test_families_track_only_their_clips_and_a_misspelt_one_is_refused(
+    quick_artifacts, eval_data, tmp_path
+):
+    out = tmp_path / "out.json"
+    r = _eval(quick_artifacts, eval_data, "--families", "wave_test", "--json", str(out))
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads(out.read_text())
+    _check(res, 1)
+    assert res["only_families"] == ["wave_test"] and set(res["families"]) == {"wave_test"}
+    assert "test: wave_test" in r.stdout
+    r = _eval(quick_artifacts, eval_data, "--families", "wave_tset", "--json", str(out))
+    assert r.returncode == 2 and "no clips of the families ['wave_tset']" in r.stderr
+    assert json.loads(out.read_text())["only_families"] == ["wave_test"]  # left as it was
+
+
 @pytest.mark.slow
 def test_videos_of_the_best_and_worst_clip(quick_artifacts, eval_data, tmp_path):
     r = _eval(quick_artifacts, eval_data, "--quiet", "--video-dir", str(tmp_path / "vid"))

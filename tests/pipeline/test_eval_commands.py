@@ -104,7 +104,8 @@ def test_eval_ablations_quick(latent_artifacts, mlp_artifacts, tmp_path):
     out, png = tmp_path / "abl.json", tmp_path / "ddim.png"
     r = _run("ablations", "--quick", "--diffusion-artifacts", latent_artifacts,
              "--mlp-artifacts", mlp_artifacts, "--experts", "1,3", "--ddim-steps", "1,2,10",
-             "--json", str(out), "--plot", str(png), "--work-dir", str(tmp_path / "w"))  # fmt: skip
+             "--heldout-split", "all", "--json", str(out), "--plot", str(png),
+             "--work-dir", str(tmp_path / "w"))  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
     res = json.loads(out.read_text())
     assert set(res["student"]) == {"diffusion", "mlp"}
@@ -112,8 +113,12 @@ def test_eval_ablations_quick(latent_artifacts, mlp_artifacts, tmp_path):
     assert clips == res["student"]["mlp"]["clips"] > 0
     for k in ("diffusion", "mlp"):
         g = res["generalization"][k]
-        assert g["seen"]["clips"] + g["heldout"]["clips"] == clips
+        # seen families on the test split; the held-out one on every split: 3 clips and
+        # their 3 mirror images
+        spin_on_test = sum(r["family"] == "spin" for r in res["student"][k]["per_clip"])
+        assert g["seen"]["clips"] + spin_on_test == clips and g["heldout"]["clips"] == 6
         assert g["heldout"]["families"] == ["spin"]  # the quick data's held-out family
+        assert len(g["heldout_per_clip"]) == 6
         assert g["saw_heldout"] == ["autoencoder", "generator", "teacher", "student"]
     steps = [d["steps"] for d in res["ddim"]]
     assert steps == [1, 2, 10]
@@ -127,6 +132,7 @@ def test_eval_ablations_quick(latent_artifacts, mlp_artifacts, tmp_path):
     assert "not run: compute" in res["head"]["not_run"]
     md = res["markdown"]
     assert "no (autoencoder, generator, teacher, student saw them)" in md
+    assert "held out: every clip of theirs in split all" in md
     for title in ("Table 4, left", "Table 4, right", "DDIM steps", "Table 6", "experts",
                   "Table 5"):  # fmt: skip
         assert title in md

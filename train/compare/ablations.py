@@ -40,19 +40,28 @@ ABLATION_FAMILIES = ("squat", "wave_right", "spin")  # quick data: spin is a hel
 HEAD_NOT_RUN = "not run: compute (two generator trainings; pass --head)"
 
 
-def _track(art, data: str, cfg: EvalAblationsConfig, steps: int | None = None) -> dict:
+def _track(
+    art,
+    data: str,
+    cfg: EvalAblationsConfig,
+    steps: int | None = None,
+    split: str | None = None,
+    families: tuple[str, ...] = (),
+) -> dict:
     """``rgd eval tracking`` in-process (latents generated from the captions), optionally
-    with another DDIM step count; the aggregate with per-clip rows."""
+    with another DDIM step count, or on another split and only some families (then every
+    clip of theirs); the aggregate with per-clip rows."""
     from train.envs.motion_lib import MotionLibrary
     from train.eval_tracking.config import EvalTrackingConfig
     from train.eval_tracking.inprocess import run_inprocess
     from train.eval_tracking.report import aggregate, record_metrics
     from train.student.latents import clip_motions
 
-    tc = EvalTrackingConfig(artifacts=str(art.path), data=data, split=cfg.split,
-                            clips=cfg.clips, seed=cfg.seed)  # fmt: skip
-    lib = MotionLibrary.from_dir(data, cfg.split, cfg.clips)
-    motions = clip_motions(data, cfg.split, cfg.clips)
+    split, clips = (split, None) if split else (cfg.split, cfg.clips)
+    tc = EvalTrackingConfig(artifacts=str(art.path), data=data, split=split, families=families,
+                            clips=clips, seed=cfg.seed)  # fmt: skip
+    lib = MotionLibrary.from_dir(data, split, clips, families=families)
+    motions = clip_motions(data, split, clips, families)
     records = run_inprocess(art, lib, motions, tc, data, steps=steps)
     clips = [record_metrics(lib.names[c], records[c]) for c in range(lib.num_clips)]
     return aggregate(clips, lib.families)
@@ -63,11 +72,13 @@ def _mean(rows: list[dict], key: str):
     return float(np.mean(v)) if v else None
 
 
-def split_families(res: dict, heldout: tuple[str, ...]) -> dict:
-    """Success and errors over the seen and the held-out families' clips."""
+def split_families(res: dict, heldout: tuple[str, ...], heldout_res: dict | None = None) -> dict:
+    """Success and errors over the seen and the held-out families' clips (those of
+    ``heldout_res`` where the held-out families were tracked on a split of their own)."""
     out = {}
     for name, sel in (("seen", lambda f: f not in heldout), ("heldout", lambda f: f in heldout)):
-        rows = [r for r in res["per_clip"] if sel(r["family"])]
+        src = heldout_res if name == "heldout" and heldout_res is not None else res
+        rows = [r for r in src["per_clip"] if sel(r["family"])]
         out[name] = {
             "clips": len(rows),
             "families": sorted({r["family"] for r in rows}),
@@ -188,6 +199,21 @@ def run_eval_ablations(cfg: EvalAblationsConfig, echo=lambda m: None) -> dict:
             tmp.cleanup()
 
 
+def _heldout(art, data: str, cfg: EvalAblationsConfig, echo) -> dict | None:
+    """The held-out families tracked on ``heldout_split`` (every clip of theirs), or None
+    where they are counted on ``split`` with the rest."""
+    if not cfg.heldout_split or cfg.heldout_split == cfg.split or not cfg.heldout_families:
+        return None
+    from train.envs.motion_lib import motion_family, select_motions
+
+    present = {motion_family(m) for _, m in select_motions(data, cfg.heldout_split)}
+    fams = tuple(f for f in cfg.heldout_families if f in present)  # as on --split: absent, 0
+    if not fams:
+        return {"per_clip": []}
+    echo(f"  held-out families {', '.join(fams)} on split {cfg.heldout_split!r} ...")
+    return _track(art, data, cfg, split=cfg.heldout_split, families=fams)
+
+
 def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
     import torch
 
@@ -218,8 +244,11 @@ def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
         res["student"][k] = {key: r.get(key) for key in ("clips", "success", "e_mpjpe", "e_mpkpe")}
         res["student"][k]["artifact"] = arts[k]
         res["student"][k]["per_clip"] = r["per_clip"]
-        res["generalization"][k] = split_families(r, cfg.heldout_families)
+        h = _heldout(a, data, cfg, echo)
+        res["generalization"][k] = split_families(r, cfg.heldout_families, h)
         res["generalization"][k]["saw_heldout"] = parts_that_saw(a.manifest, cfg.heldout_families)
+        if h is not None:
+            res["generalization"][k]["heldout_per_clip"] = h["per_clip"]
     res["ddim"] = ddim_curve(loaded["diffusion"], data, cfg, echo)
     if cfg.plot:
         res["plot"] = str(plot_ddim(res["ddim"], cfg.plot, loaded["diffusion"].manifest.name))
@@ -239,6 +268,14 @@ def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
     return finish_report(res, cfg, t_start, markdown)
 
 
+def _heldout_where(res: dict) -> str:
+    cfg = res["config"]
+    hs = cfg.get("heldout_split")
+    if not hs or hs == cfg["split"]:
+        return f" (split {cfg['split']})"
+    return f" (seen: split {cfg['split']}; held out: every clip of theirs in split {hs})"
+
+
 def markdown(res: dict) -> str:
     names = {"diffusion": "Diffusion student", "mlp": "MLP student"}
     parts = ["**Student (Table 4, left)**", md_table(
@@ -255,7 +292,7 @@ def markdown(res: dict) -> str:
                          h["success"], h["e_mpkpe"]])  # fmt: skip
     parts += [
         f"**Generalization (Table 4, right)**: held-out families "
-        f"{', '.join(res['heldout_families']) or '-'}",
+        f"{', '.join(res['heldout_families']) or '-'}" + _heldout_where(res),
         md_table(["Student", "Never seen", "Seen clips", "Seen succ.", "Seen E_mpkpe [m]",
                   "Held-out clips", "Held-out succ.", "Held-out E_mpkpe [m]"], gen_rows),
     ]  # fmt: skip

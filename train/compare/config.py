@@ -62,6 +62,11 @@ class EvalAblationsConfig(RgdConfig):
         description="Families counted as held out (the generator and student must have been "
         "trained without them for the generalization table to mean that).",
     )
+    heldout_split: str | None = Field(
+        None,
+        description="Split the held-out families are tracked on (default: --split); 'all': "
+        "every clip of theirs, which a student trained with --exclude-families never saw.",
+    )
     ddim_steps: tuple[int, ...] = Field(
         (1, 2, 5, 10), description="DDIM step counts of the curve (within the artifact's tables)."
     )

@@ -21,6 +21,14 @@ ExcludeFamilies = Annotated[
         "clips are dropped from the training splits; the test split keeps them."
     ),
 ]
+OnlyFamilies = Annotated[
+    tuple[FamilyName, ...],
+    Field(
+        description="Only the clips of these motion families (e.g. the held-out ones, with "
+        "--split all: a student trained with --exclude-families saw none of their clips); "
+        "empty: every family."
+    ),
+]
 
 
 class FamilyError(ValueError):
@@ -57,3 +65,19 @@ def kept(items: list, family_of, exclude: Iterable[str], where: str) -> list:
         return items
     check_exclusion(exclude, (family_of(it) for it in items), where)
     return [it for it in items if family_of(it) not in exclude]
+
+
+def only(items: list, family_of, families: Iterable[str], where: str) -> list:
+    """``items`` of the ``families`` alone (all if none given); ``FamilyError`` naming the
+    data if one of them has no clips there (a misspelt family is not an empty table)."""
+    families = set(families)
+    if not families:
+        return items
+    fams = [family_of(it) for it in items]
+    unknown = sorted(families - set(fams))
+    if unknown:
+        raise FamilyError(
+            f"{where}: no clips of the families {unknown} "
+            f"(families present: {', '.join(sorted({f for f in fams if f}))})"
+        )
+    return [it for it, f in zip(items, fams, strict=True) if f in families]

@@ -16,19 +16,24 @@ import numpy as np
 
 from sim.g1_motion import G1_MOTION_FPS, G1Motion, MotionFileError
 from sim.geometry import angular_velocity_local, linear_velocity, rpy
-from train.data.heldout import FamilyError, kept
+from train.data.heldout import FamilyError, kept, only
 
 G1_DIR = "g1"
 
 
+ALL_SPLITS = "all"
+
+
 def motion_paths(data: str | Path, split: str | None = None) -> list[Path]:
     """The motion files of a data folder: ``DATA/g1/<split>.txt`` names if a split is given
-    and listed, else every ``*.npz`` of ``DATA/g1/`` (or of ``DATA`` itself)."""
+    and listed, else every ``*.npz`` of ``DATA/g1/`` (or of ``DATA`` itself). ``all`` (or no
+    split) names every clip; a split the folder does not list while it lists others raises
+    ``MotionFileError``, so a misspelt split never silently tracks every clip."""
     root = Path(data)
     g1 = root / G1_DIR if (root / G1_DIR).is_dir() else root
     if not g1.is_dir():
         raise FileNotFoundError(f"{root}: no such motion folder")
-    listing = g1 / f"{split}.txt" if split else None
+    listing = g1 / f"{split}.txt" if split and split != ALL_SPLITS else None
     if listing is not None and listing.is_file():
         names = [n.strip() for n in listing.read_text().splitlines() if n.strip()]
         paths = [g1 / f"{n}.npz" for n in names]
@@ -36,6 +41,11 @@ def motion_paths(data: str | Path, split: str | None = None) -> list[Path]:
         if missing:
             raise MotionFileError(f"{listing}: lists missing motion files {missing[:3]}")
         return paths
+    listed = sorted(p.stem for p in g1.glob("*.txt"))
+    if listing is not None and listed:
+        raise MotionFileError(
+            f"{g1}: no split {split!r} (it lists {', '.join(listed)}; or {ALL_SPLITS!r})"
+        )
     paths = sorted(p for p in g1.glob("*.npz") if not p.name.endswith(".tmp.npz"))
     if not paths:
         raise FileNotFoundError(f"{g1}: no reference motions (*.npz)")
@@ -55,17 +65,19 @@ def select_motions(
     split: str | None = None,
     max_clips: int | None = None,
     exclude_families: tuple[str, ...] = (),
+    families: tuple[str, ...] = (),
 ) -> list[tuple[Path, G1Motion]]:
     """The files and motions a run uses, in order: the split's clips without those of
-    ``exclude_families`` (``MotionFileError`` if that exclusion is invalid), then the first
-    ``max_clips``."""
+    ``exclude_families`` and, if ``families`` is given, only those of ``families``
+    (``MotionFileError`` if either is invalid for the data), then the first ``max_clips``."""
     paths = motion_paths(data, split)
-    if not exclude_families:
+    if not exclude_families and not families:
         return [(p, G1Motion.load(p)) for p in paths[:max_clips]]
     pairs = [(p, G1Motion.load(p)) for p in paths]
-    where = f"{data} ({split or 'all'})"
+    where = f"{data} ({split or ALL_SPLITS})"
     try:
         pairs = kept(pairs, lambda pm: motion_family(pm[1]), exclude_families, where)
+        pairs = only(pairs, lambda pm: motion_family(pm[1]), families, where)
     except FamilyError as e:
         raise MotionFileError(str(e)) from None
     return pairs[:max_clips]
@@ -175,9 +187,10 @@ class MotionLibrary:
         split: str | None = None,
         max_clips: int | None = None,
         exclude_families: tuple[str, ...] = (),
+        families: tuple[str, ...] = (),
     ) -> MotionLibrary:
         return cls.from_motions(
-            [m for _, m in select_motions(data, split, max_clips, exclude_families)]
+            [m for _, m in select_motions(data, split, max_clips, exclude_families, families)]
         )
 
     def subset(self, keep: list[int]) -> MotionLibrary:

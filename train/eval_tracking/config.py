@@ -9,6 +9,7 @@ from pydantic import Field, model_validator
 from rgd.config import RgdConfig, register_preset
 from rgd.protocol import DEFAULT_LCM_URL
 from sim.config import LatencyWindow
+from train.data.heldout import OnlyFamilies
 
 
 class EvalTrackingConfig(RgdConfig):
@@ -18,7 +19,8 @@ class EvalTrackingConfig(RgdConfig):
     data: str | None = Field(
         None, description="Data folder (default: the one the student was trained on)."
     )
-    split: str = Field("test", description="Split list of the clips tracked.")
+    split: str = Field("test", description="Split list of the clips tracked ('all': every clip).")
+    families: OnlyFamilies = ()
     clips: int | None = Field(None, ge=1, description="Track at most this many clips.")
     through_lcm: bool = Field(
         False, description="Through rgd sim + rgd serve over LCM (else in-process)."
@@ -102,7 +104,8 @@ class EvalTeacherConfig(RgdConfig):
     data: str | None = Field(
         None, description="Data folder (default: the one in the run's config.json)."
     )
-    split: str = Field("test", description="Split list of the clips tracked.")
+    split: str = Field("test", description="Split list of the clips tracked ('all': every clip).")
+    families: OnlyFamilies = ()
     clips: int | None = Field(None, ge=1, description="Track at most this many clips.")
     physics: Literal["sim", "run"] = Field(
         "sim",

@@ -38,8 +38,8 @@ def resolve_data(cfg: EvalTrackingConfig) -> str:
 def run_eval_tracking(cfg: EvalTrackingConfig, echo=lambda m: None) -> dict:
     t0 = time.monotonic()
     data = resolve_data(cfg)
-    lib = MotionLibrary.from_dir(data, cfg.split, cfg.clips)
-    motions = clip_motions(data, cfg.split, cfg.clips)
+    lib = MotionLibrary.from_dir(data, cfg.split, cfg.clips, families=cfg.families)
+    motions = clip_motions(data, cfg.split, cfg.clips, cfg.families)
     manifest = read_manifest(Path(cfg.artifacts))
     missing: dict[int, str] = {}
     host = None
@@ -78,7 +78,8 @@ def run_eval_tracking(cfg: EvalTrackingConfig, echo=lambda m: None) -> dict:
             None if manifest.student.condition != "reference"
             else "pipeline" if cfg.through_lcm else cfg.reference
         ),
-        "data": data, "split": cfg.split, "not_run": {lib.names[c]: r for c, r in missing.items()},
+        "data": data, "split": cfg.split, "only_families": list(cfg.families),
+        "not_run": {lib.names[c]: r for c, r in missing.items()},
         "config": cfg.model_dump(mode="json"),
     }  # fmt: skip
     if host is not None:

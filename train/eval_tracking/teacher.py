@@ -58,7 +58,7 @@ def run_eval_teacher(cfg: EvalTeacherConfig, echo=lambda m: None) -> dict:
     data = cfg.data or run_config(cfg.teacher).get("data")
     if not data:
         raise FileNotFoundError(f"{cfg.teacher}: no run config.json names the data; pass --data")
-    lib = MotionLibrary.from_dir(data, cfg.split, cfg.clips)
+    lib = MotionLibrary.from_dir(data, cfg.split, cfg.clips, families=cfg.families)
     env_cfg = env_for(env, cfg.physics)
     latency = eval_latency(cfg.latency_ms)
     echo(
@@ -73,6 +73,7 @@ def run_eval_teacher(cfg: EvalTeacherConfig, echo=lambda m: None) -> dict:
     res = {
         **aggregate(clips, lib.families),
         "mode": "teacher", "teacher": str(cfg.teacher), "data": str(data), "split": cfg.split,
+        "only_families": list(cfg.families),
         "physics_dt": env_cfg.sim.physics_dt, "lowlevel_hz": env_cfg.sim.lowlevel_hz,
         "latency_ms": list(latency),
         "config": cfg.model_dump(mode="json"),

@@ -115,10 +115,12 @@ def generate_idle_latents(
     return IdleLatents([np.asarray(z, np.float32) for z in seqs])
 
 
-def clip_motions(data: str | Path, split: str | None, max_clips: int | None) -> list[G1Motion]:
-    """The G1 motions a ``MotionLibrary.from_dir(data, split, max_clips)`` holds, in order
-    (for their captions and sources)."""
-    return [m for _, m in select_motions(data, split, max_clips)]
+def clip_motions(
+    data: str | Path, split: str | None, max_clips: int | None, families: tuple[str, ...] = ()
+) -> list[G1Motion]:
+    """The G1 motions a ``MotionLibrary.from_dir(data, split, max_clips, (), families)``
+    holds, in order (for their captions and sources)."""
+    return [m for _, m in select_motions(data, split, max_clips, (), families)]
 
 
 def clip_prompt(m: G1Motion) -> tuple[str, float]:
