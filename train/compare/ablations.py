@@ -301,9 +301,12 @@ def markdown(res: dict) -> str:
         if "latency_ms" in r else [r["steps"], r["not_run"], "", "", ""]
         for r in res["ddim"]
     ]  # fmt: skip
-    parts += ["**DDIM steps vs tick latency vs success**",
-              md_table(["DDIM steps", "Tick p50 [ms]", "Tick p99 [ms]", "Succ. ↑",
-                        "E_mpkpe [m] ↓"], ddim_rows)]  # fmt: skip
+    if ddim_rows:
+        parts += ["**DDIM steps vs tick latency vs success**",
+                  md_table(["DDIM steps", "Tick p50 [ms]", "Tick p99 [ms]", "Succ. ↑",
+                            "E_mpkpe [m] ↓"], ddim_rows)]  # fmt: skip
+    else:
+        parts += ["**DDIM steps vs tick latency vs success**: not run (no --ddim-steps)"]
     t_head = ["Teacher", "Iterations", "Env steps", "Eval clips", "Succ. ↑", "E_mpjpe [rad] ↓",
               "E_mpkpe [m] ↓", "Wall [s]"]  # fmt: skip
 
