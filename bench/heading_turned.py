@@ -22,11 +22,10 @@ import torch
 from policies.artifact import load_artifact
 from sim.geometry import rpy
 from train.data.heldout import parse_families
-from train.envs.motion_lib import MotionLibrary
 from train.eval_tracking.config import EvalTrackingConfig
 from train.eval_tracking.inprocess import run_inprocess
 from train.eval_tracking.report import record_metrics
-from train.student.latents import clip_motions
+from train.student.latents import tracked_clips
 
 
 def turned_deg(quats: np.ndarray) -> float:
@@ -39,8 +38,7 @@ def clips_turned(path: str, data: str, split: str, families: tuple[str, ...], se
     art = load_artifact(path)
     cfg = EvalTrackingConfig(artifacts=path, data=data, split=split, families=families,
                              clips=None, seed=seed)  # fmt: skip
-    lib = MotionLibrary.from_dir(data, split, None, families=families)
-    motions = clip_motions(data, split, None, families)
+    lib, motions = tracked_clips(data, split, None, families)
     records = run_inprocess(art, lib, motions, cfg, data)
     rows = []
     for c in range(lib.num_clips):

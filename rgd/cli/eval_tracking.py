@@ -65,9 +65,7 @@ def tracking_cmd(
     artifacts: Annotated[str, typer.Option(help=_H("artifacts"))],
     data: Annotated[str | None, typer.Option(help=_H("data"))] = None,
     split: Annotated[str | None, typer.Option(help=_H("split"))] = None,
-    families: Annotated[
-        str | None, typer.Option(help="Comma-separated motion families: only their clips.")
-    ] = None,
+    families: Annotated[str | None, typer.Option(help=_H("families"))] = None,
     through_lcm: Annotated[bool, typer.Option("--through-lcm", help=_H("through_lcm"))] = False,
     clips: Annotated[int | None, typer.Option(help=_H("clips"))] = None,
     json_path: Annotated[str | None, typer.Option("--json", help=_H("json_path"))] = None,
@@ -118,9 +116,7 @@ def teacher_cmd(
     teacher: Annotated[str, typer.Option(help=_HT("teacher"))],
     data: Annotated[str | None, typer.Option(help=_HT("data"))] = None,
     split: Annotated[str | None, typer.Option(help=_HT("split"))] = None,
-    families: Annotated[
-        str | None, typer.Option(help="Comma-separated motion families: only their clips.")
-    ] = None,
+    families: Annotated[str | None, typer.Option(help=_HT("families"))] = None,
     clips: Annotated[int | None, typer.Option(help=_HT("clips"))] = None,
     physics: Annotated[str | None, typer.Option(help=_HT("physics"))] = None,
     latency_ms: Annotated[str | None, typer.Option("--latency", help=_HT("latency_ms"))] = None,

@@ -51,17 +51,15 @@ def _track(
     """``rgd eval tracking`` in-process (latents generated from the captions), optionally
     with another DDIM step count, or on another split and only some families (then every
     clip of theirs); the aggregate with per-clip rows."""
-    from train.envs.motion_lib import MotionLibrary
     from train.eval_tracking.config import EvalTrackingConfig
     from train.eval_tracking.inprocess import run_inprocess
     from train.eval_tracking.report import aggregate, record_metrics
-    from train.student.latents import clip_motions
+    from train.student.latents import tracked_clips
 
     split, clips = (split, None) if split else (cfg.split, cfg.clips)
     tc = EvalTrackingConfig(artifacts=str(art.path), data=data, split=split, families=families,
                             clips=clips, seed=cfg.seed)  # fmt: skip
-    lib = MotionLibrary.from_dir(data, split, clips, families=families)
-    motions = clip_motions(data, split, clips, families)
+    lib, motions = tracked_clips(data, split, clips, families)
     records = run_inprocess(art, lib, motions, tc, data, steps=steps)
     clips = [record_metrics(lib.names[c], records[c]) for c in range(lib.num_clips)]
     return aggregate(clips, lib.families)
@@ -199,15 +197,21 @@ def run_eval_ablations(cfg: EvalAblationsConfig, echo=lambda m: None) -> dict:
             tmp.cleanup()
 
 
-def _heldout(art, data: str, cfg: EvalAblationsConfig, echo) -> dict | None:
-    """The held-out families tracked on ``heldout_split`` (every clip of theirs), or None
-    where they are counted on ``split`` with the rest."""
+def heldout_present(data: str, cfg: EvalAblationsConfig) -> tuple[str, ...] | None:
+    """The held-out families to track on ``heldout_split`` (those the data has clips of: an
+    absent one counts 0, as on ``split``), or None where they are counted on ``split``."""
     if not cfg.heldout_split or cfg.heldout_split == cfg.split or not cfg.heldout_families:
         return None
     from train.envs.motion_lib import motion_family, select_motions
 
     present = {motion_family(m) for _, m in select_motions(data, cfg.heldout_split)}
-    fams = tuple(f for f in cfg.heldout_families if f in present)  # as on --split: absent, 0
+    return tuple(f for f in cfg.heldout_families if f in present)
+
+
+def _heldout(art, data: str, cfg: EvalAblationsConfig, fams: tuple[str, ...] | None, echo):
+    """The held-out families ``fams`` tracked on ``heldout_split`` (every clip of theirs)."""
+    if fams is None:
+        return None
     if not fams:
         return {"per_clip": []}
     echo(f"  held-out families {', '.join(fams)} on split {cfg.heldout_split!r} ...")
@@ -238,13 +242,14 @@ def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
         if a.manifest.student.kind != k:
             raise ValueError(f"{arts[k]}: its student is {a.manifest.student.kind!r}, not {k!r}")
     res: dict = {"student": {}, "generalization": {}}
+    heldout_fams = heldout_present(data, cfg)
     for k, a in loaded.items():
         echo(f"student {k}: tracking in-process ...")
         r = _track(a, data, cfg)
         res["student"][k] = {key: r.get(key) for key in ("clips", "success", "e_mpjpe", "e_mpkpe")}
         res["student"][k]["artifact"] = arts[k]
         res["student"][k]["per_clip"] = r["per_clip"]
-        h = _heldout(a, data, cfg, echo)
+        h = _heldout(a, data, cfg, heldout_fams, echo)
         res["generalization"][k] = split_families(r, cfg.heldout_families, h)
         res["generalization"][k]["saw_heldout"] = parts_that_saw(a.manifest, cfg.heldout_families)
         if h is not None:

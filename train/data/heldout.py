@@ -24,9 +24,9 @@ ExcludeFamilies = Annotated[
 OnlyFamilies = Annotated[
     tuple[FamilyName, ...],
     Field(
-        description="Only the clips of these motion families (e.g. the held-out ones, with "
-        "--split all: a student trained with --exclude-families saw none of their clips); "
-        "empty: every family."
+        description="Comma-separated motion families: only their clips are tracked (e.g. the "
+        "held-out ones, with --split all: a student trained with --exclude-families saw none "
+        "of their clips); empty: every family."
     ),
 ]
 
@@ -40,6 +40,17 @@ def parse_families(text: str | None) -> tuple[str, ...]:
     return tuple(f.strip() for f in (text or "").split(",") if f.strip())
 
 
+def require_present(wanted: set[str], present: set[str], where: str, purpose: str = "") -> None:
+    """``FamilyError`` naming the data and the families it has, unless each of ``wanted`` has
+    clips there (``purpose``: what they were wanted for, e.g. " to exclude")."""
+    unknown = sorted(wanted - present)
+    if unknown:
+        raise FamilyError(
+            f"{where}: no clips of the families {unknown}{purpose} "
+            f"(families present: {', '.join(sorted(present))})"
+        )
+
+
 def check_exclusion(exclude: Iterable[str], families: Iterable[str | None], where: str) -> None:
     """Raise ``FamilyError`` unless dropping ``exclude`` from clips of ``families`` is valid."""
     exclude, fams = set(exclude), list(families)
@@ -48,12 +59,7 @@ def check_exclusion(exclude: Iterable[str], families: Iterable[str | None], wher
     if any(f is None for f in fams):
         raise FamilyError(f"{where}: its clips carry no family labels; cannot exclude families")
     present = set(fams)
-    unknown = sorted(exclude - present)
-    if unknown:
-        raise FamilyError(
-            f"{where}: no clips of the families {unknown} to exclude "
-            f"(families present: {', '.join(sorted(present))})"
-        )
+    require_present(exclude, present, where, " to exclude")
     if present <= exclude:
         raise FamilyError(f"{where}: excluding {sorted(exclude)} leaves no clips to train on")
 
@@ -74,10 +80,5 @@ def only(items: list, family_of, families: Iterable[str], where: str) -> list:
     if not families:
         return items
     fams = [family_of(it) for it in items]
-    unknown = sorted(families - set(fams))
-    if unknown:
-        raise FamilyError(
-            f"{where}: no clips of the families {unknown} "
-            f"(families present: {', '.join(sorted({f for f in fams if f}))})"
-        )
+    require_present(families, {f for f in fams if f}, where)
     return [it for it, f in zip(items, fams, strict=True) if f in families]

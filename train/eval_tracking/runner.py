@@ -9,7 +9,6 @@ import time
 from pathlib import Path
 
 from policies.manifest import read_manifest
-from train.envs.motion_lib import MotionLibrary
 from train.eval_tracking.config import EvalTrackingConfig
 from train.eval_tracking.report import (
     aggregate,
@@ -19,7 +18,7 @@ from train.eval_tracking.report import (
     render_record,
     write_json,
 )
-from train.student.latents import clip_motions
+from train.student.latents import tracked_clips
 
 
 def resolve_data(cfg: EvalTrackingConfig) -> str:
@@ -38,8 +37,7 @@ def resolve_data(cfg: EvalTrackingConfig) -> str:
 def run_eval_tracking(cfg: EvalTrackingConfig, echo=lambda m: None) -> dict:
     t0 = time.monotonic()
     data = resolve_data(cfg)
-    lib = MotionLibrary.from_dir(data, cfg.split, cfg.clips, families=cfg.families)
-    motions = clip_motions(data, cfg.split, cfg.clips, cfg.families)
+    lib, motions = tracked_clips(data, cfg.split, cfg.clips, cfg.families)
     manifest = read_manifest(Path(cfg.artifacts))
     missing: dict[int, str] = {}
     host = None

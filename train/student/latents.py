@@ -26,7 +26,7 @@ import torch
 from policies.observation import LATENT_DIM, TOKEN_HZ
 from rgd.daemon.controller import token_slot
 from sim.g1_motion import G1Motion
-from train.envs.motion_lib import select_motions
+from train.envs.motion_lib import MotionLibrary, select_motions
 
 
 class LatentError(ValueError):
@@ -121,6 +121,15 @@ def clip_motions(
     """The G1 motions a ``MotionLibrary.from_dir(data, split, max_clips, (), families)``
     holds, in order (for their captions and sources)."""
     return [m for _, m in select_motions(data, split, max_clips, (), families)]
+
+
+def tracked_clips(
+    data: str | Path, split: str | None, max_clips: int | None, families: tuple[str, ...] = ()
+) -> tuple[MotionLibrary, list[G1Motion]]:
+    """The library an evaluation tracks and its motions (captions, sources), from one read
+    of the clip files."""
+    motions = clip_motions(data, split, max_clips, families)
+    return MotionLibrary.from_motions(motions), motions
 
 
 def clip_prompt(m: G1Motion) -> tuple[str, float]:
