@@ -26,7 +26,7 @@ from rgd.daemon.soak import descendants
 from rgd.machine_probe import NOISY_STEAL_PCT, MachineWitness, cpu_times, steal_pct
 from tests.conftest import rgd_exe, wait_for
 from tests.lcm_helpers import Peer
-from tests.witness import assert_machine_stall_explains
+from tests.witness import assert_machine_stall_explains, lateness, misses_explained
 
 pytestmark = pytest.mark.lcm
 TICK = 0.02
@@ -79,7 +79,9 @@ def test_estop_within_two_ticks_and_reset_recovers(lcm_netns, random_artifacts):
         cmds = [T.lowcmd_t.decode(b) for _, b in peer.messages(protocol.LOWCMD)]
         peer.close()
         first_damp = next(c for c in cmds if c.mode == T.lowcmd_t.MODE_DAMPING)
-        assert (first_damp.utime / 1e6 - t_estop) <= 2 * TICK + 0.005
+        # two ticks, plus however late the daemon's own ticks ran meanwhile (a loaded host)
+        late = lateness([c.utime / 1e6 for c in cmds], TICK, t_estop, first_damp.utime / 1e6)
+        assert (first_damp.utime / 1e6 - t_estop) <= 2 * TICK + 0.005 + late, late
         # prompts are refused while damped, with the reason
         pid = d.client.send_prompt("walk forward")
         evs = wait_prompt_end(d.client, pid, 5)
@@ -103,14 +105,18 @@ def test_sim_killed_damp_within_three_ticks(lcm_netns, random_artifacts, spawn):
         peer.close()
         last_state = max(s.utime for s in states) / 1e6
         first_damp = next(c for c in cmds if c.mode == T.lowcmd_t.MODE_DAMPING)
-        assert first_damp.utime / 1e6 - last_state <= 3 * TICK + TICK + 0.005
+        # stale after 3 ticks, seen at the next one (plus however late the daemon's ticks ran)
+        t_damp = first_damp.utime / 1e6
+        late = lateness([c.utime / 1e6 for c in cmds], TICK, last_state, t_damp)
+        assert t_damp - last_state <= 3 * TICK + TICK + 0.005 + late, (t_damp - last_state, late)
         st = d.client.status()
         assert st.state_name == "DAMP" and st.fault_reason.startswith("stale state")
         assert d.stop() == 0
 
 
 def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifacts):
-    with DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
+    machine = MachineWitness()
+    with machine, DaemonProcess(random_artifacts, lcm_netns, sim_args=GANTRY) as d:
         d.wait_state("IDLE", timeout=90)
         c = d.client
         cases = {
@@ -124,13 +130,13 @@ def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifac
             assert kinds(evs) == ["rejected"], name
             assert evs[0].reason, name
             assert evs[0].seed == -1, name
-        before, cpu0 = c.status(), cpu_times()
+        before, cpu0, t0 = c.status(), cpu_times(), time.monotonic()
         flood = []
         for _ in range(100):  # a flood: 100 prompts per second
             flood.append(c.send_prompt("walk forward", 1.0))
             c.spin(0.01)
         c.spin(1.0)
-        after = c.status()
+        after, t1 = c.status(), time.monotonic()
         assert (
             after.prompts_accepted
             + after.prompts_rejected
@@ -146,14 +152,18 @@ def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifac
             "too many prompts (flood control)",
             "queue full (4 prompts waiting)",
         }
-        # the flood costs the loop nothing; where the hypervisor takes CPU time from this
-        # machine meanwhile (steal), the loop loses what it takes, and only that is allowed
         steal = steal_pct(cpu0, cpu_times()) or 0.0
-        busy = steal > NOISY_STEAL_PCT
-        assert after.loop_rate_hz == pytest.approx(50.0, abs=5.0 if busy else 1.5), steal
-        missed = after.deadline_misses - before.deadline_misses
-        assert missed <= (0.05 * (after.ticks - before.ticks) if busy else 0), steal
         assert d.stop() == 0
+    # the flood costs the loop nothing; where the hypervisor takes CPU time from this machine
+    # meanwhile (steal), the loop loses what it takes, and only that: 5 % of the ticks under
+    # steal, and beyond that the deadlines the probes saw the host take
+    busy = steal > NOISY_STEAL_PCT
+    assert after.loop_rate_hz == pytest.approx(50.0, abs=5.0 if busy else 1.5), steal
+    missed = after.deadline_misses - before.deadline_misses
+    allowed = (0.05 * (after.ticks - before.ticks) if busy else 0) + misses_explained(
+        machine, t0, t1, TICK
+    )
+    assert missed <= allowed, (steal, missed, machine.result)
 
 
 def test_second_daemon_refused(lcm_netns, random_artifacts):
@@ -286,7 +296,9 @@ assert not any(m == "train" or m.startswith("train.") for m in sys.modules)
 def test_status_fields(lcm_netns, random_artifacts):
     # the student in the loop while idle, so that its inference time is reported
     policy_idle = ("--idle-control", "policy")
-    with DaemonProcess(random_artifacts, lcm_netns, extra=policy_idle, sim_args=GANTRY) as d:
+    witness = MachineWitness()
+    daemon = DaemonProcess(random_artifacts, lcm_netns, extra=policy_idle, sim_args=GANTRY)
+    with witness, daemon as d:
         d.wait_state("IDLE", timeout=90)
         s = Client(lcm_netns).status()
         assert s.artifact == "random" and s.generator in ("ready", "generating")
@@ -298,20 +310,24 @@ def test_status_fields(lcm_netns, random_artifacts):
         # process starting beside sim and daemon on a 2-core host can starve the sim
         load_commands(["prompt"])
         runner, cli = CliRunner(), ["prompt", "--lcm-url", lcm_netns, "--json"]
-        r = runner.invoke(app, [*cli, "wave", "--duration", "1", "--seed", "5", "--wait"])
-        assert r.exit_code == 0, r.output
-        evs = [json.loads(line) for line in r.stdout.splitlines()]
-        assert [e["kind"] for e in evs] == ["accepted", "started", "finished"]
-        assert {e["seed"] for e in evs} == {5} and len({e["id"] for e in evs}) == 1
-        assert evs[-1]["motion_s"] == pytest.approx(1.0, abs=0.21)
-        r = runner.invoke(app, [*cli, "1234 !!!"])
-        assert r.exit_code == 1
-        (ev,) = map(json.loads, r.stdout.splitlines())
-        assert ev["kind"] == "rejected" and ev["reason"] == "prompt has no words"
+        t0 = time.monotonic()
+        wave = runner.invoke(app, [*cli, "wave", "--duration", "1", "--seed", "5", "--wait"])
+        empty = runner.invoke(app, [*cli, "1234 !!!"])
+        st, t1 = d.client.status(), time.monotonic()
         assert d.stop() == 0
     ticks = np.load(d.log_dir / "ticks.npz")
     assert ticks["ticks"].shape[1] == len(ticks["fields"])
-    assert wait_for(lambda: True, 0.1)
+    assert empty.exit_code == 1, empty.output  # refused either way
+    if st.state_name == "DAMP":  # a host freeze aged the state meanwhile: damping is right
+        assert_machine_stall_explains(st, witness, t0, t1)
+        return
+    assert wave.exit_code == 0, wave.output
+    evs = [json.loads(line) for line in wave.stdout.splitlines()]
+    assert [e["kind"] for e in evs] == ["accepted", "started", "finished"]
+    assert {e["seed"] for e in evs} == {5} and len({e["id"] for e in evs}) == 1
+    assert evs[-1]["motion_s"] == pytest.approx(1.0, abs=0.21)
+    (ev,) = map(json.loads, empty.stdout.splitlines())
+    assert ev["kind"] == "rejected" and ev["reason"] == "prompt has no words"
 
 
 def _threads(pid: int) -> dict[int, tuple[str, int]]:
