@@ -3,6 +3,7 @@ names the data and the families when it cannot, and a resumed run cannot change 
 
 from __future__ import annotations
 
+import json
 import subprocess
 
 import pytest
@@ -34,6 +35,30 @@ def test_excluded_family_is_absent_and_max_clips_counts_what_is_left(data):
     assert "wave" in MotionLibrary.from_dir(data, "test").families  # the test split keeps it
     paths = [p.name for p, _ in select_motions(data, "train", None, ("wave", "stand"))]
     assert paths == ["squat.npz", "squat_01.npz"]
+
+
+def _transition(name: str, parts: tuple[str, str], shown: bool):
+    """A transition clip; ``shown``: with ``meta.shown`` as rgd data build writes it now,
+    else only the human clip's metadata beside it names its parts (older builds)."""
+    m = _of("transition", squat(1.0, name=name))
+    m.meta["source"] = {"clip": name}
+    if shown:
+        m.meta["shown"] = ["transition", *parts]
+    return m
+
+
+def test_a_held_out_family_takes_the_transitions_into_it_along(tmp_path):
+    old = _transition("transition_00001", ("squat", "wave"), shown=False)
+    new = _transition("transition_00000", ("stand", "wave"), shown=True)
+    kept = _transition("transition_00002", ("stand", "squat"), shown=True)
+    train = [standing(1.0), _of("wave", wave(1.0)), new, old, kept]
+    data = write_dataset(tmp_path / "d", {"train": train})
+    meta = data / "humanml3d" / "meta"
+    meta.mkdir(parents=True)
+    params = {"first": "squat", "second": "wave", "pair": 3}
+    (meta / f"{old.name}.json").write_text(json.dumps({"family": "transition", "params": params}))
+    names = [m.name for _, m in select_motions(data, "train", exclude_families=("wave",))]
+    assert names == ["stand", "transition_00002"]
 
 
 def test_invalid_exclusions_name_the_data_and_the_families(data):

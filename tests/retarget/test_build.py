@@ -72,6 +72,7 @@ def test_good_clips_kept_bad_rejected_with_file_and_reason(built):
         assert st["kept"], st
         m = G1Motion.load(out / "g1" / f"{name}.npz")
         assert m.captions == GOOD[name][1] and m.meta["source"]["clip"] == name
+        assert m.meta["family"] == name and m.meta["shown"] == [name]  # what exclusion reads
     for name, why in BAD.items():
         st = status(out, name)
         assert not st["kept"] and st["stage"] == "input"

@@ -44,6 +44,23 @@ def test_excluded_families_leave_training_and_validation_not_test(tiny_data):
         load_data(tiny_data, exclude_families=("spin",))
 
 
+def test_a_held_out_family_takes_the_transitions_that_show_it_along(tmp_path):
+    """ "jump forward, then spin" teaches a spin: excluding spin drops it from train and val."""
+    from train.data.synth import build_library
+    from train.data.synth.config import SynthConfig
+
+    root = tmp_path / "humanml3d"
+    fams = ("transition", "spin", "walk_forward")
+    build_library(root, SynthConfig(clips_per_family=18, families=fams, workers=1))
+    full, d = load_data(root), load_data(root, exclude_families=("spin",))
+    shows_spin = [c for sp in ("train", "val") for c in full.split(sp) if "spin" in c.shown]
+    assert {c.family for c in shows_spin} == {"spin", "transition"}  # the data has the case
+    for split in ("train", "val"):
+        assert not [c.name for c in d.split(split) if "spin" in c.shown]
+        kept = {c.name for c in d.split(split) if c.family == "transition"}
+        assert kept and kept < {c.name for c in full.split(split) if c.family == "transition"}
+
+
 def test_a_build_output_folder_resolves_to_its_humanml3d(tiny_data):
     assert resolve_data_dir(str(tiny_data.parent)) == tiny_data.resolve()
 

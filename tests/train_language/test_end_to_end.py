@@ -160,6 +160,29 @@ def test_export_refuses_another_frame_rate(runs, tmp_path):
         run_export_language(tmp_path / "g30", tmp_path / "art")
 
 
+def test_export_records_the_families_the_language_side_never_saw(runs, tmp_path):
+    """A student trained on this artifact's latents reads from here what its generator and
+    autoencoder held out (the "Never seen" column of rgd eval ablations)."""
+    from train.language.export import run_export_language
+
+    root, _ = runs
+    st = torch.load(root / "gen" / "model.pt", weights_only=False)
+    held = {"exclude_families": ["backflip"]}
+    st["train_config"] = {**st.get("train_config", {}), **held}
+    st["autoencoder"]["train_config"] = {**st["autoencoder"].get("train_config", {}), **held}
+    (tmp_path / "gx").mkdir()
+    torch.save(st, tmp_path / "gx" / "model.pt")
+    art = run_export_language(tmp_path / "gx", tmp_path / "art", student_preset="quick")
+    m = json.loads((art / "manifest.json").read_text())
+    assert m["training_config"]["excluded_families"] == {
+        "autoencoder": ["backflip"],
+        "generator": ["backflip"],
+    }
+    art = run_export_language(root / "gen", tmp_path / "all", student_preset="quick")
+    m = json.loads((art / "manifest.json").read_text())
+    assert m["training_config"]["excluded_families"] == {"autoencoder": [], "generator": []}
+
+
 def _generated(root, **over) -> np.ndarray:
     """Two motions of the first test caption from the quick runs, fixed noise."""
     import train.language.config  # noqa: F401

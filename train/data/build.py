@@ -30,6 +30,7 @@ from rgd.config import RgdConfig, register_preset
 from train.retarget.batch import (
     DROPPED_DIR,
     G1_DIR,
+    HML_DIR,
     STATUS_DIR,
     Progress,
     list_clips,
@@ -37,8 +38,6 @@ from train.retarget.batch import (
     read_statuses,
 )
 from train.retarget.config import ProcessConfig
-
-HML_DIR = "humanml3d"
 
 
 class DataBuildConfig(RgdConfig):

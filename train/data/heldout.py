@@ -64,13 +64,27 @@ def check_exclusion(exclude: Iterable[str], families: Iterable[str | None], wher
         raise FamilyError(f"{where}: excluding {sorted(exclude)} leaves no clips to train on")
 
 
-def kept(items: list, family_of, exclude: Iterable[str], where: str) -> list:
-    """``items`` without those whose family is in ``exclude`` (validated first)."""
+def shown_families(meta: dict) -> tuple[str, ...]:
+    """Every family a clip shows: its own and, for an rgd-synth transition (one motion, a
+    pause, another), both parts' (``params.first``, ``params.second``). A held-out family
+    leaves with the transitions into and out of it, or "jump forward, then spin" would
+    teach a spin to a run that holds spins out."""
+    own = meta.get("family")
+    if own != "transition":
+        return (own,) if own else ()
+    params = meta.get("params") or {}
+    return (own, *(params[k] for k in ("first", "second") if params.get(k)))
+
+
+def kept(items: list, family_of, exclude: Iterable[str], where: str, shown_of=None) -> list:
+    """``items`` without those whose family, or any family they show (``shown_of``: item ->
+    families, default its own), is in ``exclude`` (validated first)."""
     exclude = set(exclude)
     if not exclude:
         return items
     check_exclusion(exclude, (family_of(it) for it in items), where)
-    return [it for it in items if family_of(it) not in exclude]
+    shown_of = shown_of or (lambda it: (family_of(it),))
+    return [it for it in items if exclude.isdisjoint(shown_of(it))]
 
 
 def only(items: list, family_of, families: Iterable[str], where: str) -> list:

@@ -27,6 +27,7 @@ import numpy as np
 
 from sim.human_features import FEATURE_DIM, FEATURE_GROUPS, features_to_joints
 from sim.human_skeleton import FPS
+from train.data.heldout import shown_families
 
 FEATS_DIR, JOINTS_DIR, TEXTS_DIR, META_DIR = "new_joint_vecs", "new_joints", "texts", "meta"
 SPLITS = ("train", "val", "test")
@@ -393,6 +394,7 @@ class MotionItem:
     name: str
     family: str | None = None
     texts: list[Caption] = field(default_factory=list)
+    shown: tuple[str, ...] = ()  # every family the clip shows (heldout.shown_families)
 
 
 class HumanML3DDataset:
@@ -450,15 +452,18 @@ class HumanML3DDataset:
             return
         if self.normalize:
             feats = ((feats - self.mean) / self.std).astype(np.float32)
-        family = read_meta(self.root, name).get("family")
+        meta = read_meta(self.root, name)
+        family, shown = meta.get("family"), shown_families(meta)
         whole = [c for c in caps if c.whole]
         if whole:
-            self.items.append(MotionItem(feats, [c.text for c in whole], name, family, whole))
+            self.items.append(
+                MotionItem(feats, [c.text for c in whole], name, family, whole, shown)
+            )
         for c in caps:
             if not c.whole:
-                self._segment(name, feats, c, family, min_frames, max_frames)
+                self._segment(name, feats, c, family, min_frames, max_frames, shown)
 
-    def _segment(self, name, feats, cap: Caption, family, min_frames, max_frames) -> None:
+    def _segment(self, name, feats, cap: Caption, family, min_frames, max_frames, shown=()) -> None:
         a, b = int(cap.start * self.fps), int(cap.end * self.fps)
         seg = feats[a:b]
         seg_name = f"{name}@{cap.start:g}-{cap.end:g}"
@@ -468,7 +473,7 @@ class HumanML3DDataset:
                 Rejection(seg_name, str(self.root / TEXTS_DIR / f"{name}.txt"), reason)
             )
             return
-        self.items.append(MotionItem(seg, [cap.text], seg_name, family, [cap]))
+        self.items.append(MotionItem(seg, [cap.text], seg_name, family, [cap], shown))
 
     def __len__(self) -> int:
         return len(self.items)

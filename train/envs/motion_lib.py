@@ -16,10 +16,9 @@ import numpy as np
 
 from sim.g1_motion import G1_MOTION_FPS, G1Motion, MotionFileError
 from sim.geometry import angular_velocity_local, linear_velocity, rpy
-from train.data.heldout import FamilyError, kept, only
-
-G1_DIR = "g1"
-
+from train.data.heldout import FamilyError, kept, only, shown_families
+from train.data.humanml3d import read_meta
+from train.retarget.batch import G1_DIR, HML_DIR
 
 ALL_SPLITS = "all"
 
@@ -60,6 +59,19 @@ def motion_family(m: G1Motion) -> str:
     return m.name.rsplit("_", 1)[0]
 
 
+def motion_shown(m: G1Motion, data: str | Path) -> tuple[str, ...]:
+    """Every family a clip shows (``heldout.shown_families``): ``meta.shown`` as ``rgd data
+    build`` writes it, else, for a transition built before it did, its parts read from the
+    human clip it was retargeted from (``DATA/humanml3d/meta``), else its own family."""
+    if "shown" in m.meta:
+        return tuple(m.meta["shown"])
+    own = motion_family(m)
+    clip = (m.meta.get("source") or {}).get("clip")
+    if own != "transition" or not clip:
+        return (own,)
+    return shown_families(read_meta(Path(data) / HML_DIR, clip)) or (own,)
+
+
 def select_motions(
     data: str | Path,
     split: str | None = None,
@@ -76,7 +88,8 @@ def select_motions(
     pairs = [(p, G1Motion.load(p)) for p in paths]
     where = f"{data} ({split or ALL_SPLITS})"
     try:
-        pairs = kept(pairs, lambda pm: motion_family(pm[1]), exclude_families, where)
+        pairs = kept(pairs, lambda pm: motion_family(pm[1]), exclude_families, where,
+                     lambda pm: motion_shown(pm[1], data))  # fmt: skip
         pairs = only(pairs, lambda pm: motion_family(pm[1]), families, where)
     except FamilyError as e:
         raise MotionFileError(str(e)) from None

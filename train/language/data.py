@@ -54,6 +54,7 @@ class Clip:
     features: np.ndarray
     captions: list[str]
     family: str | None = None
+    shown: tuple[str, ...] = ()  # every family the clip shows (heldout.shown_families)
 
 
 @dataclass
@@ -210,14 +211,17 @@ def _exclude(data: LanguageData, families: tuple[str, ...]) -> None:
         check_exclusion(families, (c.family for c in train), f"{data.root} (train)")
     except FamilyError as e:
         raise DataError(str(e)) from None
+    held = set(families)  # a clip leaves if it shows one of them (a transition into one too)
     for split in TRAINING_SPLITS:
         if split in data.splits:
-            data.splits[split] = [c for c in data.splits[split] if c.family not in families]
+            clips = data.splits[split]
+            data.splits[split] = [c for c in clips if held.isdisjoint(c.shown or (c.family,))]
 
 
 def _clip(it) -> Clip:
     caps = [c.strip() for c in it.captions if c.strip()]
-    return Clip(it.name, np.ascontiguousarray(it.features, dtype=np.float32), caps, it.family)
+    feats = np.ascontiguousarray(it.features, dtype=np.float32)
+    return Clip(it.name, feats, caps, it.family, it.shown)
 
 
 def all_splits() -> tuple[str, ...]:

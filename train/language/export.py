@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from train.language.models import load_generator
+from train.language.models import excluded_families, load_generator
 from train.language.report import RESULT_JSON, ROWS
 
 PLACEHOLDER = (
@@ -79,6 +79,11 @@ def run_export_language(
         "evaluator_run": evaluator_run,
         "data_root": st.get("data_root"),
         "data_format": st.get("data_format"),
+        # what a student trained on this artifact's latents records as never seen upstream
+        "excluded_families": {
+            "autoencoder": excluded_families(st["autoencoder"]),
+            "generator": excluded_families(st),
+        },  # fmt: skip
     }
     return export_artifact(
         out_dir, student, gen, ae, name=name or Path(out_dir).name, training_config=training,

@@ -36,6 +36,11 @@ def save_model(run_dir: Path, kind: str, model: nn.Module, net_cfg: Any, **meta:
     return atomic_save(state, run_dir / MODEL_FILE)
 
 
+def excluded_families(model_state: dict) -> list[str]:
+    """The families a language model's run excluded (its saved ``train_config``)."""
+    return list((model_state.get("train_config") or {}).get("exclude_families", []))
+
+
 def read_model(run_dir: str | Path, kind: str) -> dict:
     p = Path(run_dir) / MODEL_FILE
     if not p.is_file():

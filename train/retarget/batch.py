@@ -17,10 +17,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from train.data.heldout import shown_families
 from train.retarget.config import ProcessConfig
 
 Progress = Callable[[str, int, int], None]  # (stage, done, total)
 G1_DIR, STATUS_DIR, DROPPED_DIR = "g1", "status", "dropped"
+HML_DIR = "humanml3d"  # rgd data build's human clips, beside g1/
 SPLITS = ("train", "val", "test")
 
 
@@ -115,7 +117,7 @@ def process_clip(job: ClipJob) -> dict:
         return st
     rep = check_stability(m, cfg.stability)
     m.meta.update(source={"dataset": job.hml_root, "clip": job.name}, family=meta.get("family"),
-                  stability=rep.summary())  # fmt: skip
+                  shown=list(shown_families(meta)), stability=rep.summary())  # fmt: skip
     st.update(
         stage="stability", kept=rep.kept, reason=rep.reason, frames=m.num_frames,
         duration_s=m.duration_s, keybody_err_mean=m.meta["keybody_err_mean"],

@@ -130,7 +130,12 @@ def export_student(
 
 def _export_with_runs(student, tc, gen_run, training, held, metrics, art, common) -> Path:
     """The language side from the generator and autoencoder runs (re-exported)."""
-    from train.language.models import build_autoencoder, load_generator, read_model
+    from train.language.models import (
+        build_autoencoder,
+        excluded_families,
+        load_generator,
+        read_model,
+    )
 
     ae_state = read_model(tc["autoencoder"], "autoencoder") if tc.get("autoencoder") else None
     if gen_run:
@@ -138,13 +143,13 @@ def _export_with_runs(student, tc, gen_run, training, held, metrics, art, common
         if ae_state is not None:
             same_latents(st["autoencoder"], ae_state, gen_run, tc["autoencoder"])
         training.update(generator=gen_run, generator_step=st.get("step"))
-        held["autoencoder"] = _excluded(ae_state or st["autoencoder"])
-        held["generator"] = _excluded(st)
+        held["autoencoder"] = excluded_families(ae_state or st["autoencoder"])
+        held["generator"] = excluded_families(st)
         metrics.update(generation_metrics(Path(gen_run) / "eval" / RESULT_JSON))
     else:
         gen = random_modules("default", seed=0)[1]
         ae = build_autoencoder(ae_state) if ae_state is not None else None
-        held["autoencoder"] = _excluded(ae_state) if ae_state is not None else []
+        held["autoencoder"] = excluded_families(ae_state) if ae_state is not None else []
         training["generator"] = PLACEHOLDER_GENERATOR
     training["excluded_families"] = held
     return export_artifact(art, student, gen, ae, training_config=training, metrics=metrics,
@@ -213,8 +218,3 @@ def same_latents(gen_ae: dict, student_ae: dict, gen_run: str, ae_run: str) -> N
             f"generator {gen_run} was trained on autoencoder {gen_ae.get('path', '?')}, not on "
             f"the student's {ae_run}: its latents would mean other motions"
         )
-
-
-def _excluded(model_state: dict) -> list[str]:
-    """The families a language model's run excluded (its saved ``train_config``)."""
-    return list((model_state.get("train_config") or {}).get("exclude_families", []))
