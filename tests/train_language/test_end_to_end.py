@@ -181,6 +181,18 @@ def test_export_records_the_families_the_language_side_never_saw(runs, tmp_path)
     art = run_export_language(root / "gen", tmp_path / "all", student_preset="quick")
     m = json.loads((art / "manifest.json").read_text())
     assert m["training_config"]["excluded_families"] == {"autoencoder": [], "generator": []}
+    # a generator saved before its autoencoder entry kept the config: the run it names says
+    ae = torch.load(root / "ae" / "model.pt", weights_only=False)
+    (tmp_path / "aex").mkdir()
+    torch.save(
+        {**ae, "train_config": {**ae["train_config"], **held}}, tmp_path / "aex" / "model.pt"
+    )
+    del st["autoencoder"]["train_config"]
+    st["autoencoder"]["path"] = str(tmp_path / "aex")
+    torch.save(st, tmp_path / "gx" / "model.pt")
+    art = run_export_language(tmp_path / "gx", tmp_path / "old", student_preset="quick")
+    m = json.loads((art / "manifest.json").read_text())
+    assert m["training_config"]["excluded_families"]["autoencoder"] == ["backflip"]
 
 
 def _generated(root, **over) -> np.ndarray:

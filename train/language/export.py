@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from train.language.models import excluded_families, load_generator
+from train.language.models import autoencoder_excluded, excluded_families, load_generator
 from train.language.report import RESULT_JSON, ROWS
 
 PLACEHOLDER = (
@@ -81,7 +81,7 @@ def run_export_language(
         "data_format": st.get("data_format"),
         # what a student trained on this artifact's latents records as never seen upstream
         "excluded_families": {
-            "autoencoder": excluded_families(st["autoencoder"]),
+            "autoencoder": autoencoder_excluded(st),
             "generator": excluded_families(st),
         },  # fmt: skip
     }

@@ -209,7 +209,8 @@ class GeneratorTask:
             train_config=self.cfg.model_dump(mode="json"), data_root=str(self.data.root),
             data_hash=self.hash, data_format=self.data.format, fps=self.data.fps,
             autoencoder={k: st[k] for k in ("kind", "net", "state_dict", "step", "complete",
-                                           "data_hash")} | {"path": str(self.cfg.autoencoder)},
+                                           "data_hash")}
+            | {"path": str(self.cfg.autoencoder), "train_config": st.get("train_config", {})},
         )  # fmt: skip
 
 

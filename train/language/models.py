@@ -41,6 +41,15 @@ def excluded_families(model_state: dict) -> list[str]:
     return list((model_state.get("train_config") or {}).get("exclude_families", []))
 
 
+def autoencoder_excluded(gen_state: dict) -> list[str]:
+    """The families a generator's autoencoder excluded: its entry's ``train_config``, or,
+    for a generator saved before the entry kept it, the autoencoder run it names."""
+    ae = gen_state["autoencoder"]
+    if "train_config" not in ae and ae.get("path") and (Path(ae["path"]) / MODEL_FILE).is_file():
+        ae = read_model(ae["path"], "autoencoder")
+    return excluded_families(ae)
+
+
 def read_model(run_dir: str | Path, kind: str) -> dict:
     p = Path(run_dir) / MODEL_FILE
     if not p.is_file():

@@ -131,6 +131,7 @@ def export_student(
 def _export_with_runs(student, tc, gen_run, training, held, metrics, art, common) -> Path:
     """The language side from the generator and autoencoder runs (re-exported)."""
     from train.language.models import (
+        autoencoder_excluded,
         build_autoencoder,
         excluded_families,
         load_generator,
@@ -143,7 +144,7 @@ def _export_with_runs(student, tc, gen_run, training, held, metrics, art, common
         if ae_state is not None:
             same_latents(st["autoencoder"], ae_state, gen_run, tc["autoencoder"])
         training.update(generator=gen_run, generator_step=st.get("step"))
-        held["autoencoder"] = excluded_families(ae_state or st["autoencoder"])
+        held["autoencoder"] = excluded_families(ae_state) if ae_state else autoencoder_excluded(st)
         held["generator"] = excluded_families(st)
         metrics.update(generation_metrics(Path(gen_run) / "eval" / RESULT_JSON))
     else:
