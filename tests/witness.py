@@ -5,7 +5,9 @@ and against how late the reacting loop itself ran (``lateness``)."""
 from __future__ import annotations
 
 import math
+import time
 
+import lcm_types as T
 from rgd.machine_probe import MachineWitness
 
 # faults the safety layer raises when the host takes the CPU from the loop or the sim
@@ -35,3 +37,21 @@ def lateness(stamps: list[float], period: float, t0: float, t1: float) -> float:
     takes N periods on an on-time loop takes at most that much longer on a loaded host."""
     ts = sorted(t for t in stamps if t0 - period <= t <= t1)
     return float(sum(max(0.0, b - a - period) for a, b in zip(ts[:-1], ts[1:], strict=True)))
+
+
+def reach_idle(daemon, machine: MachineWitness | None, faults: list, timeout: float = 120) -> None:
+    """Wait for ``daemon`` (a ``DaemonProcess``) to reach IDLE. Under a witness, a fault on the
+    way there (a host freeze can age the state past its limit) is reset once and appended to
+    ``faults`` as (t0, t1, status), to be checked against the probes afterwards with
+    ``assert_machine_stall_explains``; without a witness it fails the start."""
+    t0 = time.monotonic()
+    try:
+        daemon.wait_state("IDLE", timeout=timeout)
+        return
+    except TimeoutError:
+        s = daemon.client.statuses[-1]
+        if machine is None or s.state != T.status_t.DAMP:
+            raise
+    faults.append((t0, time.monotonic(), s))
+    daemon.client.control(T.control_t.RESET, lambda s: s.state != T.status_t.DAMP)
+    daemon.wait_state("IDLE", timeout=30)

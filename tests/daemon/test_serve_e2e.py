@@ -26,7 +26,12 @@ from rgd.daemon.soak import descendants
 from rgd.machine_probe import NOISY_STEAL_PCT, MachineWitness, cpu_times, steal_pct
 from tests.conftest import rgd_exe, wait_for
 from tests.lcm_helpers import Peer
-from tests.witness import assert_machine_stall_explains, lateness, misses_explained
+from tests.witness import (
+    assert_machine_stall_explains,
+    lateness,
+    misses_explained,
+    reach_idle,
+)
 
 pytestmark = pytest.mark.lcm
 TICK = 0.02
@@ -298,8 +303,9 @@ def test_status_fields(lcm_netns, random_artifacts):
     policy_idle = ("--idle-control", "policy")
     witness = MachineWitness()
     daemon = DaemonProcess(random_artifacts, lcm_netns, extra=policy_idle, sim_args=GANTRY)
+    startup: list = []  # a fault on the way to IDLE, reset once (a host freeze)
     with witness, daemon as d:
-        d.wait_state("IDLE", timeout=90)
+        reach_idle(d, witness, startup, timeout=90)
         s = Client(lcm_netns).status()
         assert s.artifact == "random" and s.generator in ("ready", "generating")
         assert s.state_age_ms < 3 * TICK * 1e3
@@ -318,6 +324,8 @@ def test_status_fields(lcm_netns, random_artifacts):
     ticks = np.load(d.log_dir / "ticks.npz")
     assert ticks["ticks"].shape[1] == len(ticks["fields"])
     assert empty.exit_code == 1, empty.output  # refused either way
+    for a, b, f in startup:
+        assert_machine_stall_explains(f, witness, a, b)
     if st.state_name == "DAMP":  # a host freeze aged the state meanwhile: damping is right
         assert_machine_stall_explains(st, witness, t0, t1)
         return

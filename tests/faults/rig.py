@@ -17,6 +17,7 @@ from rgd.daemon.harness import DaemonProcess
 from rgd.lcm_codec import try_decode
 from rgd.machine_probe import MachineWitness
 from tests.lcm_helpers import Peer
+from tests.witness import reach_idle
 
 ROBOT_URL = "udpm://239.255.76.67:7667?ttl=0"
 CTRL_URL = "udpm://239.255.76.67:7668?ttl=0"
@@ -122,20 +123,8 @@ class Rig:
         return self
 
     def _wait_idle(self) -> None:
-        """Wait for IDLE. Under a witness, a fault on the way there (a host freeze can age the
-        state past its limit) is reset once and kept in ``startup_faults``: the test checks it
-        against the probes afterwards. Without a witness it fails the start."""
-        t0 = time.monotonic()
-        try:
-            self.daemon.wait_state("IDLE", timeout=120)
-            return
-        except TimeoutError:
-            s = self.client.statuses[-1]
-            if self.machine is None or s.state != T.status_t.DAMP:
-                raise
-        self.startup_faults.append((t0, time.monotonic(), s))
-        self.client.control(T.control_t.RESET, lambda s: s.state != T.status_t.DAMP)
-        self.daemon.wait_state("IDLE", timeout=30)
+        """Wait for IDLE; a fault on the way there under a witness lands in ``startup_faults``."""
+        reach_idle(self.daemon, self.machine, self.startup_faults)
 
     def __exit__(self, *exc) -> None:
         if self.daemon is not None and self.daemon.proc is not None:
