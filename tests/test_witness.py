@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from rgd.machine_probe import MachineWitness
-from tests.witness import lateness, misses_explained
+from tests.witness import lateness, lost_in_any_window, misses_explained
 
 
 def test_lateness_sums_what_each_gap_exceeds_the_period():
@@ -20,3 +20,12 @@ def test_misses_need_a_witnessed_stall_in_the_window():
     assert misses_explained(w, 9.0, 11.0, 0.02) == 4  # 45 ms: ceil(2.25) + 1 deadlines
     assert misses_explained(w, 29.0, 31.0, 0.02) == 0  # 5 ms is under half a period
     assert misses_explained(w, 12.0, 20.0, 0.02) == 0
+
+
+def test_dense_short_stalls_explain_a_long_loop_stall():
+    """Steal in many short slices: no gap reaches 20 ms, but a 150 ms stretch lost 110 ms."""
+    dense = [[10.0 + 0.015 * k, 0.011] for k in range(10)]  # 110 ms lost in 150 ms
+    assert abs(lost_in_any_window(dense, 0.0, 20.0, 0.15) - 0.11) < 1e-9
+    quiet = [[5.0, 0.008], [9.0, 0.006], [13.0, 0.009]]  # hiccups seconds apart
+    assert lost_in_any_window(quiet, 0.0, 20.0, 0.15) < 0.01
+    assert abs(lost_in_any_window([[9.9, 0.2], [10.0, 0.05]], 10.0, 11.0, 0.15) - 0.1) < 1e-9

@@ -5,6 +5,7 @@ and against how late the reacting loop itself ran (``lateness``)."""
 from __future__ import annotations
 
 import math
+import re
 import time
 
 import lcm_types as T
@@ -14,13 +15,38 @@ from rgd.machine_probe import MachineWitness
 STALL_FAULTS = ("stale state", "watchdog", "robot motors in damping")
 
 
+def lost_in_any_window(gaps: list, t0: float, t1: float, length: float) -> float:
+    """The most time [s] the probes lost (union of their gaps, any CPU) within any stretch of
+    ``length`` s in [t0, t1]: a host that steals the CPU in many short slices (dense steal)
+    stalls a loop for as long as one long freeze does, with no single long gap."""
+    spans = sorted((max(g[0], t0), min(g[0] + g[1], t1)) for g in gaps if g[0] + g[1] > t0)
+    merged: list[list[float]] = []
+    for a, b in (sp for sp in spans if sp[0] < sp[1]):
+        if merged and a <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], b)
+        else:
+            merged.append([a, b])
+    best = 0.0
+    for start, _ in merged:  # a best window starts where some lost span starts
+        end = start + length
+        best = max(best, sum(max(0.0, min(b, end) - max(a, start)) for a, b in merged))
+    return best
+
+
 def assert_machine_stall_explains(s, machine: MachineWitness, t0: float, t1: float) -> None:
-    """Status ``s`` (a fault in [t0, t1]) is the answer to a host freeze the probes saw."""
+    """Status ``s`` (a fault in [t0, t1]) is the answer to a host freeze the probes saw: one
+    stall long enough to cause it, or, for a fault that names how long the loop or the state
+    was stalled ("... 147 ms"), probes that lost at least half that time within it."""
     assert s.fault_reason.startswith(STALL_FAULTS), s.fault_reason
     gaps = machine.result["gaps"] if machine.result else []
-    assert machine.stalls_near(t1, before_s=t1 - t0, after_s=0.0), (
-        f"{s.fault_reason}, with no machine stall; probes in the window: "
-        f"{[g for g in gaps if t0 <= g[0] <= t1]}"
+    if machine.stalls_near(t1, before_s=t1 - t0, after_s=0.0):
+        return
+    named = re.search(r"(\d+(?:\.\d+)?) ms", s.fault_reason)
+    stall = float(named.group(1)) / 1e3 if named else None
+    lost = lost_in_any_window(gaps, t0 - (stall or 0.0), t1, stall) if stall else 0.0
+    assert stall and lost >= stall / 2, (
+        f"{s.fault_reason}, with no machine stall (probes lost {lost * 1e3:.0f} ms of it); "
+        f"probes in the window: {[g for g in gaps if t0 <= g[0] <= t1]}"
     )
 
 
