@@ -163,7 +163,8 @@ def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifac
     # meanwhile (steal), the loop loses what it takes, and only that: 5 % of the ticks under
     # steal, and beyond that the deadlines the probes saw the host take
     busy = steal > NOISY_STEAL_PCT
-    assert after.loop_rate_hz == pytest.approx(50.0, abs=5.0 if busy else 1.5), steal
+    slowest = 50.0 * (1.0 - steal / 100.0) - 1.5 if busy else 48.5  # steal's share, at most
+    assert slowest <= after.loop_rate_hz <= 51.5, (after.loop_rate_hz, steal)
     missed = after.deadline_misses - before.deadline_misses
     allowed = (0.05 * (after.ticks - before.ticks) if busy else 0) + misses_explained(
         machine, t0, t1, TICK
