@@ -43,7 +43,7 @@ def assert_machine_stall_explains(s, machine: MachineWitness, t0: float, t1: flo
         return
     named = re.search(r"(\d+(?:\.\d+)?) ms", s.fault_reason)
     stall = float(named.group(1)) / 1e3 if named else None
-    lost = lost_in_any_window(gaps, t0 - (stall or 0.0), t1, stall) if stall else 0.0
+    lost = lost_in_any_window(gaps, t0 - stall, t1, stall) if stall else 0.0
     assert stall and lost >= stall / 2, (
         f"{s.fault_reason}, with no machine stall (probes lost {lost * 1e3:.0f} ms of it); "
         f"probes in the window: {[g for g in gaps if t0 <= g[0] <= t1]}"

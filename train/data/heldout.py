@@ -64,13 +64,16 @@ def check_exclusion(exclude: Iterable[str], families: Iterable[str | None], wher
         raise FamilyError(f"{where}: excluding {sorted(exclude)} leaves no clips to train on")
 
 
+TRANSITION = "transition"  # rgd-synth's family of two-part clips
+
+
 def shown_families(meta: dict) -> tuple[str, ...]:
     """Every family a clip shows: its own and, for an rgd-synth transition (one motion, a
     pause, another), both parts' (``params.first``, ``params.second``). A held-out family
     leaves with the transitions into and out of it, or "jump forward, then spin" would
     teach a spin to a run that holds spins out."""
     own = meta.get("family")
-    if own != "transition":
+    if own != TRANSITION:
         return (own,) if own else ()
     params = meta.get("params") or {}
     return (own, *(params[k] for k in ("first", "second") if params.get(k)))

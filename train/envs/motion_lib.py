@@ -16,7 +16,7 @@ import numpy as np
 
 from sim.g1_motion import G1_MOTION_FPS, G1Motion, MotionFileError
 from sim.geometry import angular_velocity_local, linear_velocity, rpy
-from train.data.heldout import FamilyError, kept, only, shown_families
+from train.data.heldout import TRANSITION, FamilyError, kept, only, shown_families
 from train.data.humanml3d import read_meta
 from train.retarget.batch import G1_DIR, HML_DIR
 
@@ -67,7 +67,7 @@ def motion_shown(m: G1Motion, data: str | Path) -> tuple[str, ...]:
         return tuple(m.meta["shown"])
     own = motion_family(m)
     clip = (m.meta.get("source") or {}).get("clip")
-    if own != "transition" or not clip:
+    if own != TRANSITION or not clip:
         return (own,)
     return shown_families(read_meta(Path(data) / HML_DIR, clip)) or (own,)
 
