@@ -18,6 +18,7 @@ SHARED = REPO.parent / "shared"
 LCM_URL = "udpm://239.255.76.67:7667?ttl=0"
 
 _NETNS_ERROR: str | None = None
+pytest_plugins = ["tests.realtime_gate"]
 
 
 def pytest_configure(config):

@@ -32,6 +32,7 @@ def states(peer: Peer) -> list[LowState]:
     return [decode(b, LowState) for _, b in peer.messages(protocol.LOWSTATE)]
 
 
+@pytest.mark.realtime
 def test_latency_window_and_motor_timeout(lcm_netns, spawn):
     url = lcm_netns
     peer = Peer(url, (protocol.LOWSTATE,))

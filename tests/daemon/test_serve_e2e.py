@@ -33,7 +33,7 @@ from tests.witness import (
     reach_idle,
 )
 
-pytestmark = pytest.mark.lcm
+pytestmark = [pytest.mark.lcm, pytest.mark.realtime]
 TICK = 0.02
 # untrained artifacts make the robot flail: keep it on the sim's gantry, as one would a real one;
 # a longer motor timeout keeps a CPU-starved test machine from tripping it

@@ -46,6 +46,7 @@ def test_missing_artifacts_pass_through_to_the_loader(tmp_path):
 
 
 @pytest.mark.lcm
+@pytest.mark.realtime
 def test_demo_on_a_fresh_checkout_writes_a_playable_mp4(lcm_netns, tmp_path):
     import imageio.v3 as iio
 
@@ -66,6 +67,7 @@ def test_demo_on_a_fresh_checkout_writes_a_playable_mp4(lcm_netns, tmp_path):
 
 
 @pytest.mark.lcm
+@pytest.mark.realtime
 def test_demo_in_the_repository_runs_the_shipped_artifacts_on_the_floor(lcm_netns, tmp_path):
     from tests.conftest import REPO
 
@@ -83,6 +85,7 @@ def test_demo_in_the_repository_runs_the_shipped_artifacts_on_the_floor(lcm_netn
 
 
 @pytest.mark.lcm
+@pytest.mark.realtime
 def test_latency_writes_the_acceptance_fields(lcm_netns, random_artifacts, tmp_path):
     out = tmp_path / "out.json"
     r = subprocess.run(

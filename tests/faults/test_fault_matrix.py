@@ -18,7 +18,7 @@ from rgd.machine_probe import MachineWitness
 from tests.faults.rig import CTRL_URL, ROBOT_URL, TICK, Rig, record, rgd
 from tests.witness import STALL_FAULTS, assert_machine_stall_explains, lateness, misses_explained
 
-pytestmark = [pytest.mark.lcm, pytest.mark.faults]
+pytestmark = [pytest.mark.lcm, pytest.mark.faults, pytest.mark.realtime]
 DAMP = T.status_t.DAMP
 SIM_TICK = 0.002  # rgd sim publishes lowstate at 500 Hz
 

@@ -12,7 +12,7 @@ import pytest
 from rgd.daemon.soak import SoakConfig, run_soak
 from tests.faults.rig import record
 
-pytestmark = [pytest.mark.lcm, pytest.mark.faults]
+pytestmark = [pytest.mark.lcm, pytest.mark.faults, pytest.mark.realtime]
 
 
 def test_soak(lcm_netns, random_artifacts):

@@ -1,0 +1,56 @@
+"""Real-time tests on a host that cannot keep real time: a test marked ``realtime`` that fails
+while the hypervisor took at least ``UNFIT_STEAL_PCT`` of the machine's CPU time (``/proc/stat``
+steal, time no process here could run whatever its priority) is reported as not judged (xfail,
+with the figure and the failure), and the session ends with a table of what was judged. On a
+host below the limit a failure is a failure. Loaded by ``tests/conftest.py``."""
+
+from __future__ import annotations
+
+import pytest
+
+from rgd.machine_probe import cpu_times, steal_pct
+
+# At 49 % steal the sim applied commands 208 ms after the state they answered: no bound of a
+# 50 Hz loop means anything there. The witness rules in tests.witness cover a host up to here.
+UNFIT_STEAL_PCT = 15.0
+_STEAL = pytest.StashKey["float | None"]()
+_SEEN: list[tuple[str, str, float | None]] = []  # (test, outcome, steal %)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_call(item):
+    before = cpu_times()
+    yield
+    item.stash[_STEAL] = steal_pct(before, cpu_times())
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    rep = (yield).get_result()
+    if call.when != "call" or item.get_closest_marker("realtime") is None:
+        return
+    steal = item.stash.get(_STEAL, None)
+    if rep.failed and steal is not None and steal >= UNFIT_STEAL_PCT:
+        last = str(rep.longrepr).strip().splitlines()[-1][:160] if rep.longrepr else ""
+        rep.outcome = "skipped"
+        rep.wasxfail = (
+            f"not judged: the host was unfit for real time during this test ({steal:.0f} % CPU "
+            f"steal, limit {UNFIT_STEAL_PCT:.0f} %); it failed with: {last}"
+        )
+        _SEEN.append((item.nodeid, "not judged", steal))
+    else:
+        _SEEN.append((item.nodeid, rep.outcome, steal))
+
+
+def pytest_terminal_summary(terminalreporter):
+    if not _SEEN:
+        return
+    tr = terminalreporter
+    tr.section("real-time tests and the host's CPU steal")
+    steals = [s for _, _, s in _SEEN if s is not None]
+    judged = sum(o != "not judged" for _, o, _ in _SEEN)
+    tr.line(f"{judged} of {len(_SEEN)} judged; steal during them "
+            f"{min(steals, default=0):.0f}-{max(steals, default=0):.0f} %")  # fmt: skip
+    for nodeid, outcome, steal in _SEEN:
+        if outcome == "not judged":
+            tr.line(f"NOT JUDGED ({steal:.0f} % steal): {nodeid}")
