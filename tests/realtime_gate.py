@@ -14,7 +14,7 @@ from rgd.machine_probe import cpu_times, steal_pct
 # 50 Hz loop means anything there. The witness rules in tests.witness cover a host up to here.
 UNFIT_STEAL_PCT = 15.0
 _STEAL = pytest.StashKey["float | None"]()
-_SEEN: list[tuple[str, str, float | None]] = []  # (test, outcome, steal %)
+_SEEN: list[tuple[str, str, float | None, str]] = []  # (test, outcome, steal %, failure)
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -37,9 +37,9 @@ def pytest_runtest_makereport(item, call):
             f"not judged: the host was unfit for real time during this test ({steal:.0f} % CPU "
             f"steal, limit {UNFIT_STEAL_PCT:.0f} %); it failed with: {last}"
         )
-        _SEEN.append((item.nodeid, "not judged", steal))
+        _SEEN.append((item.nodeid, "not judged", steal, str(rep.longrepr)))
     else:
-        _SEEN.append((item.nodeid, rep.outcome, steal))
+        _SEEN.append((item.nodeid, rep.outcome, steal, ""))
 
 
 def pytest_terminal_summary(terminalreporter):
@@ -47,10 +47,12 @@ def pytest_terminal_summary(terminalreporter):
         return
     tr = terminalreporter
     tr.section("real-time tests and the host's CPU steal")
-    steals = [s for _, _, s in _SEEN if s is not None]
-    judged = sum(o != "not judged" for _, o, _ in _SEEN)
+    steals = [s for _, _, s, _ in _SEEN if s is not None]
+    judged = sum(o != "not judged" for _, o, _, _ in _SEEN)
     tr.line(f"{judged} of {len(_SEEN)} judged; steal during them "
             f"{min(steals, default=0):.0f}-{max(steals, default=0):.0f} %")  # fmt: skip
-    for nodeid, outcome, steal in _SEEN:
-        if outcome == "not judged":
+    for nodeid, outcome, steal, failure in _SEEN:
+        if outcome == "not judged":  # the end of the failure, so the log still says what broke
             tr.line(f"NOT JUDGED ({steal:.0f} % steal): {nodeid}")
+            for line in failure.splitlines()[-12:]:
+                tr.line(f"    {line[:400]}")

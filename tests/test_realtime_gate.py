@@ -50,7 +50,8 @@ def test_a_failure_at_high_steal_is_reported_as_not_judged(pytester, monkeypatch
     res.assert_outcomes(passed=1, failed=1, xfailed=1)  # the unmarked test still fails
     res.stdout.fnmatch_lines(
         ["*1 of 2 judged; steal during them 40-40 %*",
-         "NOT JUDGED (40 % steal): test_inner.py::test_late_loop"]
+         "NOT JUDGED (40 % steal): test_inner.py::test_late_loop",
+         "*assert 88 <= 85*"]
     )  # fmt: skip
 
 

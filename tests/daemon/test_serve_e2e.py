@@ -209,12 +209,20 @@ def test_a_killed_owner_takes_its_daemon_and_sim_along(lcm_netns, random_artifac
         "import sys, time\n"
         "from rgd.daemon.harness import DaemonProcess\n"
         f"d = DaemonProcess({random_artifacts!r}, {lcm_netns!r}, sim_args=('--gantry',))\n"
-        "d.__enter__(); d.wait_state('IDLE', timeout=90)\n"
+        "d.__enter__()\n"
+        "try:\n"
+        "    d.wait_state('IDLE', timeout=90)\n"
+        "except TimeoutError:\n"  # damping after a host freeze: its children run all the same
+        "    pass\n"
         "print(d.proc.pid, flush=True); time.sleep(600)\n"
     )
-    p = subprocess.Popen([sys.executable, "-c", owner], stdout=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-c", owner], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
     try:
-        daemon = int(p.stdout.readline())
+        line = p.stdout.readline()
+        assert line.strip(), f"the owner never started its daemon: {p.communicate()[1][-2000:]}"
+        daemon = int(line)
         kids = descendants(daemon)  # its sim and generator worker
         assert _running(daemon) and kids
     finally:
