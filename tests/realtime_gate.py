@@ -10,8 +10,9 @@ import pytest
 
 from rgd.machine_probe import cpu_times, steal_pct
 
-# At 49 % steal the sim applied commands 208 ms after the state they answered: no bound of a
-# 50 Hz loop means anything there. The witness rules in tests.witness cover a host up to here.
+# Official CI hosts stole 49 % in one run; in another the sim applied commands 208 ms after the
+# state they answered: no bound of a 50 Hz loop means anything there. The witness rules in
+# tests.witness judge every failure below this.
 UNFIT_STEAL_PCT = 15.0
 _STEAL = pytest.StashKey["float | None"]()
 _SEEN: list[tuple[str, str, float | None, str]] = []  # (test, outcome, steal %, failure)
