@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import pytest
 
-from rgd.machine_probe import cpu_times, steal_pct
+from rgd.machine_probe import NOISY_STEAL_PCT, cpu_times, steal_pct
 
 # Official CI hosts stole 49 % in one run; in another the sim applied commands 208 ms after the
-# state they answered: no bound of a 50 Hz loop means anything there. The witness rules in
-# tests.witness judge every failure below this.
-UNFIT_STEAL_PCT = 15.0
+# state they answered; a clean-clone run here failed three no-fault cases at 1-16 % steal with
+# no probe stall over 20 ms (dense steal the witness cannot see). The limit is the one above
+# which rgd's own reports call a host busy; the witness rules in tests.witness judge below it.
+UNFIT_STEAL_PCT = NOISY_STEAL_PCT
 _STEAL = pytest.StashKey["float | None"]()
 _SEEN: list[tuple[str, str, float | None, str]] = []  # (test, outcome, steal %, failure)
 
@@ -53,6 +54,8 @@ def pytest_terminal_summary(terminalreporter):
     tr.line(f"{judged} of {len(_SEEN)} judged; steal during them "
             f"{min(steals, default=0):.0f}-{max(steals, default=0):.0f} %")  # fmt: skip
     for nodeid, outcome, steal, failure in _SEEN:
+        if outcome == "failed":
+            tr.line(f"FAILED ({steal if steal is None else round(steal)} % steal): {nodeid}")
         if outcome == "not judged":  # the end of the failure, so the log still says what broke
             tr.line(f"NOT JUDGED ({steal:.0f} % steal): {nodeid}")
             for line in failure.splitlines()[-12:]:

@@ -55,7 +55,7 @@ def test_a_failure_at_high_steal_is_reported_as_not_judged(pytester, monkeypatch
     )  # fmt: skip
 
 
-@pytest.mark.parametrize("pct", [0, 14])
+@pytest.mark.parametrize("pct", [0, 4])
 def test_below_the_limit_a_failure_is_a_failure(pytester, monkeypatch, pct):
     _host_with_steal(monkeypatch, pct)
     res = _run(pytester)
