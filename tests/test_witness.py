@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from rgd.machine_probe import MachineWitness
-from tests.witness import lateness, lost_in_any_window, misses_explained
+from tests.witness import lateness, lost_in_any_window, misses_explained, steal_share
 
 
 def test_lateness_sums_what_each_gap_exceeds_the_period():
@@ -29,3 +29,10 @@ def test_dense_short_stalls_explain_a_long_loop_stall():
     quiet = [[5.0, 0.008], [9.0, 0.006], [13.0, 0.009]]  # hiccups seconds apart
     assert lost_in_any_window(quiet, 0.0, 20.0, 0.15) < 0.01
     assert abs(lost_in_any_window([[9.9, 0.2], [10.0, 0.05]], 10.0, 11.0, 0.15) - 0.1) < 1e-9
+
+
+def test_steal_share_is_none_on_a_quiet_host_and_grows_with_steal():
+    assert steal_share(0.0, 150) == 0
+    assert steal_share(-0.1, 150) == 0  # counters read a hair apart
+    assert steal_share(4.1, 150) == 7  # 6.15 ticks, rounded up
+    assert steal_share(0.5, 150) == 1

@@ -57,6 +57,14 @@ def misses_explained(machine: MachineWitness, t0: float, t1: float, period: floa
     return sum(math.ceil(g / period) + 1 for _, g in stalls)
 
 
+def steal_share(steal_pct: float, ticks: int) -> int:
+    """The deadlines a loop of ``ticks`` ticks can lose to the hypervisor's steal: its share
+    of them, rounded up. Steal comes in slices shorter than the probes can see (a 7 ms one on
+    top of a tick's own work is a wake-up over half a period late), so any steal at all can
+    cost a deadline, and more steal costs more."""
+    return math.ceil(max(0.0, steal_pct) / 100.0 * ticks)
+
+
 def lateness(stamps: list[float], period: float, t0: float, t1: float) -> float:
     """How late a periodic sender ran in [t0, t1] [s]: the sum of each gap between its
     consecutive messages beyond one period, from the sender's own stamps. A reaction that

@@ -23,7 +23,7 @@ from rgd.daemon.client import EVENT_NAMES, Client
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log
 from rgd.daemon.soak import descendants
-from rgd.machine_probe import NOISY_STEAL_PCT, MachineWitness, cpu_times, steal_pct
+from rgd.machine_probe import MachineWitness, cpu_times, steal_pct
 from tests.conftest import rgd_exe, wait_for
 from tests.lcm_helpers import Peer
 from tests.witness import (
@@ -31,6 +31,7 @@ from tests.witness import (
     lateness,
     misses_explained,
     reach_idle,
+    steal_share,
 )
 
 pytestmark = [pytest.mark.lcm, pytest.mark.realtime]
@@ -160,13 +161,13 @@ def test_bad_prompts_rejected_over_lcm_loop_keeps_rate(lcm_netns, random_artifac
         steal = steal_pct(cpu0, cpu_times()) or 0.0
         assert d.stop() == 0
     # the flood costs the loop nothing; where the hypervisor takes CPU time from this machine
-    # meanwhile (steal), the loop loses what it takes, and only that: 5 % of the ticks under
-    # steal, and beyond that the deadlines the probes saw the host take
-    busy = steal > NOISY_STEAL_PCT
-    slowest = 50.0 * (1.0 - steal / 100.0) - 1.5 if busy else 48.5  # steal's share, at most
+    # meanwhile (steal), the loop loses what it takes, and only that: steal's share of the
+    # ticks, and beyond that the deadlines the probes saw the host take (CI failed one miss
+    # at 4 % steal, probe gaps of 5-8 ms, when below 5 % no miss was allowed)
+    slowest = min(48.5, 50.0 * (1.0 - steal / 100.0) - 1.5)
     assert slowest <= after.loop_rate_hz <= 51.5, (after.loop_rate_hz, steal)
     missed = after.deadline_misses - before.deadline_misses
-    allowed = (0.05 * (after.ticks - before.ticks) if busy else 0) + misses_explained(
+    allowed = steal_share(steal, after.ticks - before.ticks) + misses_explained(
         machine, t0, t1, TICK
     )
     assert missed <= allowed, (steal, missed, machine.result)
