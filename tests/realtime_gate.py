@@ -51,12 +51,16 @@ def pytest_terminal_summary(terminalreporter):
     tr.section("real-time tests and the host's CPU steal")
     steals = [s for _, _, s, _ in _SEEN if s is not None]
     judged = sum(o != "not judged" for _, o, _, _ in _SEEN)
-    tr.line(f"{judged} of {len(_SEEN)} judged; steal during them "
-            f"{min(steals, default=0):.0f}-{max(steals, default=0):.0f} %")  # fmt: skip
+    span = f"{min(steals):.0f}-{max(steals):.0f} %" if steals else "unknown (no /proc/stat)"
+    tr.line(f"{judged} of {len(_SEEN)} judged; steal during them {span}")
     for nodeid, outcome, steal, failure in _SEEN:
         if outcome == "failed":
-            tr.line(f"FAILED ({steal if steal is None else round(steal)} % steal): {nodeid}")
+            tr.line(f"FAILED ({_steal_words(steal)}): {nodeid}")
         if outcome == "not judged":  # the end of the failure, so the log still says what broke
-            tr.line(f"NOT JUDGED ({steal:.0f} % steal): {nodeid}")
+            tr.line(f"NOT JUDGED ({_steal_words(steal)}): {nodeid}")
             for line in failure.splitlines()[-12:]:
                 tr.line(f"    {line[:400]}")
+
+
+def _steal_words(steal: float | None) -> str:
+    return "steal unknown" if steal is None else f"{steal:.0f} % steal"

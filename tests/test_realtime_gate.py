@@ -61,3 +61,15 @@ def test_below_the_limit_a_failure_is_a_failure(pytester, monkeypatch, pct):
     res = _run(pytester)
     res.assert_outcomes(passed=1, failed=2)
     assert "NOT JUDGED" not in res.stdout.str()
+
+
+def test_without_steal_counters_a_failure_is_a_failure(pytester, monkeypatch):
+    """Off Linux there is no /proc/stat: nothing is excused, and the table says so."""
+    monkeypatch.setattr(gate, "cpu_times", lambda: None)
+    monkeypatch.setattr(gate, "_SEEN", [])
+    res = _run(pytester)
+    res.assert_outcomes(passed=1, failed=2)
+    res.stdout.fnmatch_lines(
+        ["*2 of 2 judged; steal during them unknown (no /proc/stat)*",
+         "FAILED (steal unknown): test_inner.py::test_late_loop"]
+    )  # fmt: skip
