@@ -15,8 +15,8 @@ import pytest
 import lcm_types as T
 from rgd.daemon.harness import wait_prompt_end
 from rgd.machine_probe import MachineWitness
-from tests.faults.rig import CTRL_URL, ROBOT_URL, TICK, Rig, record, rgd
-from tests.witness import STALL_FAULTS, assert_machine_stall_explains, lateness, misses_explained
+from tests.faults.rig import CTRL_URL, ROBOT_URL, TICK, Rig, only_a_machine_stall, record, rgd
+from tests.witness import STALL_FAULTS, lateness, misses_explained
 
 pytestmark = [pytest.mark.lcm, pytest.mark.faults, pytest.mark.realtime]
 DAMP = T.status_t.DAMP
@@ -25,16 +25,6 @@ SIM_TICK = 0.002  # rgd sim publishes lowstate at 500 Hz
 
 def is_damp(s) -> bool:
     return s.state == DAMP
-
-
-def only_a_machine_stall(s, machine: MachineWitness, t0: float, t1: float, rig: Rig) -> None:
-    """A fault in [t0, t1] where none is expected, or one on the rig's way to IDLE, passes only
-    as the safety layer's answer to a host freeze that the independent probes saw too
-    (``rgd.machine_probe``)."""
-    for a, b, f in rig.startup_faults:
-        assert_machine_stall_explains(f, machine, a, b)
-    if s is not None:
-        assert_machine_stall_explains(s, machine, t0, t1)
 
 
 def test_sim_killed_mid_motion(lcm_netns, random_artifacts):
