@@ -159,7 +159,7 @@ def test_daemon_channels_fuzz_over_lcm(lcm_netns, random_artifacts):
         protocol.CONTROL: T.control_t().encode(),
     }
     sent = 0
-    # the witness lets a host freeze on the way to IDLE be reset (official CI: stale state
+    # the witness lets a host freeze on the way to IDLE be reset (a clean-clone CI run: stale state
     # 61 ms at 9-36 % steal), checked against the probes below; the fuzz is what is judged
     with MachineWitness() as machine, Rig(random_artifacts, machine=machine) as rig:
         before, cpu0 = rig.status(), cpu_times()
