@@ -89,7 +89,7 @@ def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_p
     assert rows[-1]["eval/best"] is True  # the first evaluation is the best so far
     assert json.loads((tmp_path / "best.json").read_text())["iteration"] == 3
     assert list((tmp_path / "tb").iterdir())
-    from train.teacher.curves import clip_grid, load_rows, plot, plot_clips, table
+    from train.teacher.curves import clip_grid, eval_series, load_rows, plot, plot_clips, table
 
     assert plot([tmp_path]).stat().st_size > 1000
     names, its, grid = clip_grid(tmp_path)
@@ -98,6 +98,11 @@ def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_p
     assert plot_clips(tmp_path, tmp_path / "clips.png").stat().st_size > 1000
     assert plot([tmp_path, tmp_path], tmp_path / "cmp.png").stat().st_size > 1000
     assert table(load_rows(tmp_path), every=2).count("\n") == 2
+    (ev,) = eval_series(tmp_path)["evaluations"]
+    assert ev["iteration"] == 3 and ev["success"] == pytest.approx(
+        rows[-1]["eval/success"], abs=1e-4
+    )
+    assert ev["clips"] == len(names) and set(ev["succeeded"]) <= set(names)
 
 
 def test_load_teacher_from_run_and_checkpoint(dataset, tmp_path):

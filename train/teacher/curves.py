@@ -3,6 +3,7 @@
 python -m train.teacher.curves runs/NAME             # writes runs/NAME/curves.png, a table
 python -m train.teacher.curves runs/A runs/B --out cmp.png   # runs overlaid, by name
 python -m train.teacher.curves runs/NAME --clips clips.png   # per held-out clip, per evaluation
+python -m train.teacher.curves runs/NAME --evals-json e.json # every evaluation, small to keep
 """
 
 from __future__ import annotations
@@ -98,6 +99,25 @@ def clip_grid(run_dir: str | Path) -> tuple[list[str], np.ndarray, np.ndarray]:
     return names, its, grid
 
 
+def eval_series(run_dir: str | Path) -> dict:
+    """Every held-out evaluation of a run (headline numbers and the clips it tracked), small
+    enough to commit: a later run can be compared with this one after its folder is gone."""
+    files = sorted((Path(run_dir) / "eval").glob("eval_*.json"))
+    if not files:
+        raise FileNotFoundError(f"{run_dir}: no eval/eval_*.json (the run evaluated nothing)")
+    rows, latency = [], None
+    for f in files:
+        d = json.loads(f.read_text())
+        s, latency = d["summary"], d["latency_ms"]
+        head = {k: round(s[k], 4) for k in ("success", "tracked", "e_mpkpe", "e_mpjpe")}
+        done = [c["name"] for c in d["clips"] if c["success"]]
+        rows.append({"iteration": int(f.stem.split("_")[-1]), **head, "clips": s["clips"],
+                     "succeeded": done})  # fmt: skip
+    cfg = json.loads((Path(run_dir) / "config.json").read_text())
+    return {"run": Path(run_dir).name, "seed": cfg.get("seed"), "latency_ms": latency,
+            "evaluations": rows}  # fmt: skip
+
+
 def plot_clips(run_dir: str | Path, out: str | Path) -> Path:
     """Heat map of ``clip_grid``: which held-out clips a run learnt, and when."""
     import matplotlib
@@ -145,7 +165,11 @@ def main() -> None:
     ap.add_argument("runs", nargs="+", help="Run folders (with metrics.jsonl).")
     ap.add_argument("--out", help="Figure path (default: the first run's curves.png).")
     ap.add_argument("--clips", help="Also write the first run's per-clip heat map here.")
+    ap.add_argument("--evals-json", help="Also write the first run's evaluations (JSON) here.")
     args = ap.parse_args()
+    if args.evals_json:
+        Path(args.evals_json).write_text(json.dumps(eval_series(args.runs[0]), indent=1) + "\n")
+        print(f"evaluations: {args.evals_json}")
     if args.clips:
         print(f"clips: {plot_clips(args.runs[0], args.clips)}")
     for run in args.runs:
