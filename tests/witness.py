@@ -50,6 +50,18 @@ def assert_machine_stall_explains(s, machine: MachineWitness, t0: float, t1: flo
     )
 
 
+def only_machine_stalls(
+    machine: MachineWitness, startup: list, s=None, t0: float = 0.0, t1: float = 0.0
+) -> None:
+    """The faults ``reach_idle`` reset on the way to IDLE, and ``s`` (a fault in [t0, t1] where
+    none is expected, or None), pass only as the safety layer's answers to host freezes that
+    the independent probes saw too."""
+    for a, b, f in startup:
+        assert_machine_stall_explains(f, machine, a, b)
+    if s is not None:
+        assert_machine_stall_explains(s, machine, t0, t1)
+
+
 def misses_explained(machine: MachineWitness, t0: float, t1: float, period: float) -> int:
     """Deadline misses of a ``period`` loop that the stalls witnessed in [t0, t1] account for
     (a stall of length g can cost ceil(g / period) + 1 deadlines)."""

@@ -30,6 +30,7 @@ from tests.witness import (
     assert_machine_stall_explains,
     lateness,
     misses_explained,
+    only_machine_stalls,
     reach_idle,
     steal_share,
 )
@@ -334,10 +335,9 @@ def test_status_fields(lcm_netns, random_artifacts):
     ticks = np.load(d.log_dir / "ticks.npz")
     assert ticks["ticks"].shape[1] == len(ticks["fields"])
     assert empty.exit_code == 1, empty.output  # refused either way
-    for a, b, f in startup:
-        assert_machine_stall_explains(f, witness, a, b)
-    if st.state_name == "DAMP":  # a host freeze aged the state meanwhile: damping is right
-        assert_machine_stall_explains(st, witness, t0, t1)
+    damped = st.state_name == "DAMP"  # a host freeze aged the state meanwhile: damping is right
+    only_machine_stalls(witness, startup, st if damped else None, t0, t1)
+    if damped:
         return
     assert wave.exit_code == 0, wave.output
     evs = [json.loads(line) for line in wave.stdout.splitlines()]

@@ -17,7 +17,7 @@ from rgd.daemon.harness import DaemonProcess
 from rgd.lcm_codec import try_decode
 from rgd.machine_probe import MachineWitness
 from tests.lcm_helpers import Peer
-from tests.witness import assert_machine_stall_explains, reach_idle
+from tests.witness import only_machine_stalls, reach_idle
 
 ROBOT_URL = "udpm://239.255.76.67:7667?ttl=0"
 CTRL_URL = "udpm://239.255.76.67:7668?ttl=0"
@@ -181,7 +181,4 @@ def only_a_machine_stall(s, machine: MachineWitness, t0: float, t1: float, rig: 
     """A fault in [t0, t1] where none is expected, or one on the rig's way to IDLE, passes only
     as the safety layer's answer to a host freeze that the independent probes saw too
     (``rgd.machine_probe``)."""
-    for a, b, f in rig.startup_faults:
-        assert_machine_stall_explains(f, machine, a, b)
-    if s is not None:
-        assert_machine_stall_explains(s, machine, t0, t1)
+    only_machine_stalls(machine, rig.startup_faults, s, t0, t1)

@@ -10,7 +10,7 @@ import pytest
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.machine_probe import MachineWitness
-from tests.witness import assert_machine_stall_explains, reach_idle
+from tests.witness import only_machine_stalls, reach_idle
 
 pytestmark = [pytest.mark.lcm, pytest.mark.slow]
 GANTRY = ("--gantry", "--motor-timeout", "0.5")
@@ -32,10 +32,9 @@ def test_explicit_pipeline_runs_a_prompt_with_stage_timings(lcm_netns, explicit_
             d.wait_state("IDLE", timeout=10)
         assert d.stop() == 0, d.stderr[-3000:]
     assert "pipeline explicit (retarget fast)" in d.stderr
-    for a, b, f in startup:
-        assert_machine_stall_explains(f, witness, a, b)
-    if st.state_name == "DAMP":  # a host freeze aged the state meanwhile: damping is right
-        assert_machine_stall_explains(st, witness, t0, t1)
+    damped = st.state_name == "DAMP"  # a host freeze aged the state meanwhile: damping is right
+    only_machine_stalls(witness, startup, st if damped else None, t0, t1)
+    if damped:
         return
     kinds = [EVENT_NAMES[e.kind] for e in evs]
     why = [(k, e.reason) for k, e in zip(kinds, evs, strict=True)]

@@ -82,12 +82,22 @@ def plot(run_dirs: list[str | Path], out: str | Path | None = None) -> Path:
     return out
 
 
-def clip_grid(run_dir: str | Path) -> tuple[list[str], np.ndarray, np.ndarray]:
-    """From the run's ``eval/eval_*.json``: clip names, evaluated iterations and the (clips,
-    evaluations) share of each clip tracked before it failed (1: success)."""
+def eval_files(run_dir: str | Path) -> list[Path]:
+    """The run's ``eval/eval_*.json`` in iteration order (refused if it evaluated nothing)."""
     files = sorted((Path(run_dir) / "eval").glob("eval_*.json"))
     if not files:
         raise FileNotFoundError(f"{run_dir}: no eval/eval_*.json (the run evaluated nothing)")
+    return files
+
+
+def eval_iteration(f: Path) -> int:
+    return int(f.stem.split("_")[-1])
+
+
+def clip_grid(run_dir: str | Path) -> tuple[list[str], np.ndarray, np.ndarray]:
+    """From the run's ``eval/eval_*.json``: clip names, evaluated iterations and the (clips,
+    evaluations) share of each clip tracked before it failed (1: success)."""
+    files = eval_files(run_dir)
     evals = [json.loads(f.read_text())["clips"] for f in files]
     names = sorted({c["name"] for e in evals for c in e})
     grid = np.full((len(names), len(evals)), np.nan)
@@ -95,23 +105,20 @@ def clip_grid(run_dir: str | Path) -> tuple[list[str], np.ndarray, np.ndarray]:
         for c in clips:
             done = c["frames"] if c["failed_at"] is None else c["failed_at"]
             grid[names.index(c["name"]), j] = done / max(c["frames"], 1)
-    its = np.array([int(f.stem.split("_")[-1]) for f in files])
+    its = np.array([eval_iteration(f) for f in files])
     return names, its, grid
 
 
 def eval_series(run_dir: str | Path) -> dict:
     """Every held-out evaluation of a run (headline numbers and the clips it tracked), small
     enough to commit: a later run can be compared with this one after its folder is gone."""
-    files = sorted((Path(run_dir) / "eval").glob("eval_*.json"))
-    if not files:
-        raise FileNotFoundError(f"{run_dir}: no eval/eval_*.json (the run evaluated nothing)")
     rows, latency = [], None
-    for f in files:
+    for f in eval_files(run_dir):
         d = json.loads(f.read_text())
         s, latency = d["summary"], d["latency_ms"]
         head = {k: round(s[k], 4) for k in ("success", "tracked", "e_mpkpe", "e_mpjpe")}
         done = [c["name"] for c in d["clips"] if c["success"]]
-        rows.append({"iteration": int(f.stem.split("_")[-1]), **head, "clips": s["clips"],
+        rows.append({"iteration": eval_iteration(f), **head, "clips": s["clips"],
                      "succeeded": done})  # fmt: skip
     cfg = json.loads((Path(run_dir) / "config.json").read_text())
     return {"run": Path(run_dir).name, "seed": cfg.get("seed"), "latency_ms": latency,
