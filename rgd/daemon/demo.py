@@ -7,6 +7,7 @@ from pathlib import Path
 
 from pydantic import Field
 
+from policies.observation import CONTROL_HZ
 from rgd import protocol
 from rgd.config import RgdConfig
 from rgd.daemon.client import EVENT_NAMES
@@ -14,9 +15,11 @@ from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import Session, read_log, render_video, summarize
 from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts, stack_args
 from rgd.protocol import DEFAULT_LCM_URL
+from sim.config import G1SimConfig
 
 FALL_HEIGHT_M = 0.45
 VIDEO_LEAD_S = 0.5  # video starts this long before the daemon's first command
+PERIOD_MS = 1000.0 / CONTROL_HZ
 
 
 class DemoConfig(RgdConfig):
@@ -87,6 +90,7 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
         "stayed_up": bool(
             summary.get("pelvis_height_min", 0.0) > FALL_HEIGHT_M and not summary["faults"]
         ),
+        "timing": host_timing(summary, G1SimConfig().latency_ms),
         "daemon_exit_code": rc,
         "video": str(video),
         "strip": cfg.strip,
@@ -94,6 +98,26 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
         "wall_s": round(time.monotonic() - t0, 1),
     }
     return out
+
+
+def host_timing(summary: dict, window_ms: tuple[float, float]) -> dict:
+    """Did this host keep the robot's time? A command that reaches the robot more than one
+    control period after the sim's own delay window, or a loop that skips ticks, is the
+    machine's doing, and a fall in such a run says little about the policy."""
+    lat, period = summary["latency_ms"], summary["command_period_ms"]
+    lat_p99, period_p99 = lat.get("p99"), period.get("p99")
+    late = []
+    if lat_p99 is not None and lat_p99 > window_ms[1] + PERIOD_MS:
+        late.append(f"commands reached the robot {lat_p99:.0f} ms after publishing (p99)")
+    if period_p99 is not None and period_p99 > 2 * PERIOD_MS:
+        late.append(f"the control loop published {period_p99:.0f} ms apart (p99)")
+    return {
+        "latency_ms": lat,
+        "sim_latency_window_ms": list(window_ms),
+        "command_period_ms": period,
+        "deadline_misses": summary["deadline_misses"],
+        "host_late": "; ".join(late) or None,
+    }
 
 
 def _video_start_us(session: Session) -> int | None:
@@ -115,7 +139,28 @@ def format_demo(d: dict) -> str:
             + (f"({d['end_reason']})" if d["end_reason"] else ""),
             f"stayed up         {d['stayed_up']} (pelvis min {d['pelvis_height_min']} m; faults: "
             f"{'; '.join(d['faults']) or 'none'})",
+            _format_timing(d["timing"], d["log"]),
             f"video             {d['video']}",
             f"session log       {d['log']}",
         ]
     )
+
+
+def _format_timing(t: dict, log: str) -> str:
+    lat, period, (lo, hi) = t["latency_ms"], t["command_period_ms"], t["sim_latency_window_ms"]
+    line = (
+        f"timing            command -> applied p50 {_ms(lat.get('p50'))} / p99 "
+        f"{_ms(lat.get('p99'))} ms (the sim adds {lo:g}-{hi:g}),\n"
+        f"                  period p99 {_ms(period.get('p99'))} ms, "
+        f"{t['deadline_misses']} missed deadlines"
+    )
+    if t["host_late"]:
+        line += (
+            f"\nWARNING           this host ran late: {t['host_late']}. A fall in this run "
+            f"may be the machine's, not the policy's (`rgd replay {log} --plot p.png`)."
+        )
+    return line
+
+
+def _ms(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1f}"

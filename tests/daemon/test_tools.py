@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from rgd.daemon.demo import format_demo, host_timing
 from rgd.daemon.tool_artifacts import resolve_tool_artifacts
 from tests.conftest import rgd_exe
 
@@ -43,6 +44,46 @@ def test_missing_artifacts_pass_through_to_the_loader(tmp_path):
     missing = str(tmp_path / "nope")
     assert resolve_tool_artifacts(missing, None, lambda m: None) == (missing, False)
     assert not Path(missing).exists()  # only the default path gets placeholders
+
+
+def _summary(lat_p99: float, period_p99: float, misses: int = 0) -> dict:
+    """``replay.summarize``'s timing fields for a 20 s session."""
+    return {
+        "latency_ms": {"n": 1000, "p50": 24.5, "p99": lat_p99, "max": lat_p99 + 5.0},
+        "command_period_ms": {"n": 1000, "p50": 20.0, "p99": period_p99, "max": period_p99},
+        "deadline_misses": misses,
+    }
+
+
+def _demo_result(timing: dict) -> dict:
+    return {
+        "prompt": "wave", "artifacts": "artifacts/default", "gantry": False,
+        "events": ["accepted", "started", "finished"], "prompt_to_first_action_ms": 60.0,
+        "first_token_ms": 20.0, "full_latent_ms": 200.0, "motion_s": 2.0,
+        "end_reason": "", "stayed_up": False, "pelvis_height_min": 0.3,
+        "faults": ["tilt"], "timing": timing, "video": "run.mp4", "log": "s/session.lcm",
+    }  # fmt: skip
+
+
+def test_demo_says_when_the_host_not_the_policy_ran_late():
+    window = (18.0, 30.0)
+    on_time = host_timing(_summary(lat_p99=48.0, period_p99=21.0), window)
+    assert on_time["host_late"] is None  # within the window + one 20 ms control period
+    assert "WARNING" not in format_demo(_demo_result(on_time))
+    assert "p50 24.5 / p99 48.0 ms (the sim adds 18-30)" in format_demo(_demo_result(on_time))
+
+    slow_link = host_timing(_summary(lat_p99=77.0, period_p99=21.0, misses=3), window)
+    assert slow_link["host_late"] == "commands reached the robot 77 ms after publishing (p99)"
+    text = format_demo(_demo_result(slow_link))
+    assert "WARNING           this host ran late: commands reached the robot 77 ms" in text
+    assert "3 missed deadlines" in text and "rgd replay s/session.lcm" in text
+
+    skipping_loop = host_timing(_summary(lat_p99=31.0, period_p99=41.0), window)
+    assert skipping_loop["host_late"] == "the control loop published 41 ms apart (p99)"
+    # an empty session (no commands) has no percentiles and no verdict
+    empty = {"latency_ms": {"n": 0}, "command_period_ms": {"n": 0}, "deadline_misses": None}
+    assert host_timing(empty, window)["host_late"] is None
+    assert "p50 - / p99 - ms" in format_demo(_demo_result(host_timing(empty, window)))
 
 
 @pytest.mark.lcm
@@ -82,6 +123,8 @@ def test_demo_in_the_repository_runs_the_shipped_artifacts_on_the_floor(lcm_netn
     assert res["artifacts"] == "artifacts/default" and res["gantry"] is False
     assert res["events"] == ["accepted", "started", "finished"] and res["faults"] == []
     assert res["stayed_up"] and res["pelvis_height_min"] > 0.65
+    lat = res["timing"]["latency_ms"]
+    assert lat["n"] > 100 and lat["p50"] >= 18.0  # never sooner than the sim's own delay
 
 
 @pytest.mark.lcm
