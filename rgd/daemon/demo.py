@@ -135,8 +135,8 @@ def format_demo(d: dict) -> str:
             f"events            {' -> '.join(d['events']) or '-'}",
             f"prompt -> motion  {d['prompt_to_first_action_ms']} ms "
             f"(first token {d['first_token_ms']} ms, full latent {d['full_latent_ms']} ms)",
-            f"motion            {d['motion_s']} s "
-            + (f"({d['end_reason']})" if d["end_reason"] else ""),
+            f"motion            {d['motion_s']} s"
+            + (f" ({d['end_reason']})" if d["end_reason"] else ""),
             f"stayed up         {d['stayed_up']} (pelvis min {d['pelvis_height_min']} m; faults: "
             f"{'; '.join(d['faults']) or 'none'})",
             _format_timing(d["timing"], d["log"]),

@@ -71,6 +71,7 @@ def test_demo_says_when_the_host_not_the_policy_ran_late():
     assert on_time["host_late"] is None  # within the window + one 20 ms control period
     assert "WARNING" not in format_demo(_demo_result(on_time))
     assert "p50 24.5 / p99 48.0 ms (the sim adds 18-30)" in format_demo(_demo_result(on_time))
+    assert "motion            2.0 s\n" in format_demo(_demo_result(on_time))
 
     slow_link = host_timing(_summary(lat_p99=77.0, period_p99=21.0, misses=3), window)
     assert slow_link["host_late"] == "commands reached the robot 77 ms after publishing (p99)"
