@@ -152,7 +152,7 @@ def _format_timing(t: dict, log: str) -> str:
         f"timing            command -> applied p50 {_ms(lat.get('p50'))} / p99 "
         f"{_ms(lat.get('p99'))} ms (the sim adds {lo:g}-{hi:g}),\n"
         f"                  period p99 {_ms(period.get('p99'))} ms, "
-        f"{t['deadline_misses']} missed deadlines"
+        f"{'-' if t['deadline_misses'] is None else t['deadline_misses']} missed deadlines"
     )
     if t["host_late"]:
         line += (

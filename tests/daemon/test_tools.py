@@ -84,7 +84,8 @@ def test_demo_says_when_the_host_not_the_policy_ran_late():
     # an empty session (no commands) has no percentiles and no verdict
     empty = {"latency_ms": {"n": 0}, "command_period_ms": {"n": 0}, "deadline_misses": None}
     assert host_timing(empty, window)["host_late"] is None
-    assert "p50 - / p99 - ms" in format_demo(_demo_result(host_timing(empty, window)))
+    empty_text = format_demo(_demo_result(host_timing(empty, window)))
+    assert "p50 - / p99 - ms" in empty_text and "- missed deadlines" in empty_text
 
 
 @pytest.mark.lcm
