@@ -14,6 +14,7 @@ from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import Session, read_log, render_video, summarize
 from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts, stack_args
+from rgd.machine_probe import NOISY_STEAL_PCT, cpu_times, steal_pct
 from rgd.protocol import DEFAULT_LCM_URL
 from sim.config import G1SimConfig
 
@@ -57,10 +58,12 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
         echo("starting rgd sim + rgd serve ...")
         d.wait_state("IDLE", timeout=cfg.timeout_s)
         echo(f"robot idle after {time.monotonic() - t0:.1f} s; prompt: {cfg.prompt!r}")
+        cpu_before = cpu_times()
         pid = d.client.send_prompt(cfg.prompt, cfg.duration_s)
         events = wait_prompt_end(d.client, pid, cfg.timeout_s)
         d.client.spin(cfg.settle_s)
         stop_us = time.time_ns() // 1000
+        steal = steal_pct(cpu_before, cpu_times())
         rc = d.stop()
         log = d.log_file()
     # up to the stop: the daemon's exit sends damping and a standing robot then goes limp
@@ -90,7 +93,7 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
         "stayed_up": bool(
             summary.get("pelvis_height_min", 0.0) > FALL_HEIGHT_M and not summary["faults"]
         ),
-        "timing": host_timing(summary, G1SimConfig().latency_ms),
+        "timing": host_timing(summary, G1SimConfig().latency_ms, steal),
         "daemon_exit_code": rc,
         "video": str(video),
         "strip": cfg.strip,
@@ -100,10 +103,11 @@ def run_demo(cfg: DemoConfig, echo=print) -> dict:
     return out
 
 
-def host_timing(summary: dict, window_ms: tuple[float, float]) -> dict:
+def host_timing(summary: dict, window_ms: tuple[float, float], steal: float | None = None) -> dict:
     """Did this host keep the robot's time? A command that reaches the robot more than one
-    control period after the sim's own delay window, or a loop that skips ticks, is the
-    machine's doing, and a fall in such a run says little about the policy."""
+    control period after the sim's own delay window, a loop that skips ticks, or a hypervisor
+    that ran other guests on our CPUs (``steal``, percent, prompt to stop) is the machine's
+    doing, and a fall in such a run says little about the policy."""
     lat, period = summary["latency_ms"], summary["command_period_ms"]
     lat_p99, period_p99 = lat.get("p99"), period.get("p99")
     late = []
@@ -111,11 +115,14 @@ def host_timing(summary: dict, window_ms: tuple[float, float]) -> dict:
         late.append(f"commands reached the robot {lat_p99:.0f} ms after publishing (p99)")
     if period_p99 is not None and period_p99 > 2 * PERIOD_MS:
         late.append(f"the control loop published {period_p99:.0f} ms apart (p99)")
+    if steal is not None and steal > NOISY_STEAL_PCT:
+        late.append(f"the hypervisor took {steal:g} % of the CPU time (steal)")
     return {
         "latency_ms": lat,
         "sim_latency_window_ms": list(window_ms),
         "command_period_ms": period,
         "deadline_misses": summary["deadline_misses"],
+        "cpu_steal_pct": steal,
         "host_late": "; ".join(late) or None,
     }
 
@@ -152,7 +159,8 @@ def _format_timing(t: dict, log: str) -> str:
         f"timing            command -> applied p50 {_ms(lat.get('p50'))} / p99 "
         f"{_ms(lat.get('p99'))} ms (the sim adds {lo:g}-{hi:g}),\n"
         f"                  period p99 {_ms(period.get('p99'))} ms, "
-        f"{'-' if t['deadline_misses'] is None else t['deadline_misses']} missed deadlines"
+        f"{_dash(t['deadline_misses'])} missed deadlines, "
+        f"CPU steal {_dash(t.get('cpu_steal_pct'), ' %')}"
     )
     if t["host_late"]:
         line += (
@@ -164,3 +172,7 @@ def _format_timing(t: dict, log: str) -> str:
 
 def _ms(v: float | None) -> str:
     return "-" if v is None else f"{v:.1f}"
+
+
+def _dash(v: float | None, unit: str = "") -> str:
+    return "-" if v is None else f"{v:g}{unit}"

@@ -84,8 +84,15 @@ def test_demo_says_when_the_host_not_the_policy_ran_late():
     # an empty session (no commands) has no percentiles and no verdict
     empty = {"latency_ms": {"n": 0}, "command_period_ms": {"n": 0}, "deadline_misses": None}
     assert host_timing(empty, window)["host_late"] is None
+
+    stolen = host_timing(_summary(lat_p99=31.0, period_p99=21.0), window, steal=6.5)
+    assert stolen["host_late"] == "the hypervisor took 6.5 % of the CPU time (steal)"
+    assert "CPU steal 6.5 %" in format_demo(_demo_result(stolen))
+    quiet = host_timing(_summary(lat_p99=31.0, period_p99=21.0), window, steal=0.4)
+    assert quiet["host_late"] is None and "CPU steal 0.4 %" in format_demo(_demo_result(quiet))
     empty_text = format_demo(_demo_result(host_timing(empty, window)))
     assert "p50 - / p99 - ms" in empty_text and "- missed deadlines" in empty_text
+    assert "CPU steal -" in empty_text
 
 
 @pytest.mark.lcm
@@ -127,6 +134,7 @@ def test_demo_in_the_repository_runs_the_shipped_artifacts_on_the_floor(lcm_netn
     assert res["stayed_up"] and res["pelvis_height_min"] > 0.65
     lat = res["timing"]["latency_ms"]
     assert lat["n"] > 100 and lat["p50"] >= 18.0  # never sooner than the sim's own delay
+    assert 0.0 <= res["timing"]["cpu_steal_pct"] < 100.0  # measured over the run (Linux)
 
 
 @pytest.mark.lcm
