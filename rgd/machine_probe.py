@@ -136,6 +136,12 @@ def steal_pct(before: dict[str, int] | None, after: dict[str, int] | None) -> fl
     return round(100.0 * (after["steal"] - before["steal"]) / total, 1) if total > 0 else None
 
 
+def steal_is_noisy(steal: float | None) -> bool:
+    """Whether a run's CPU steal (``steal_pct``; None: not measured) makes its real-time
+    figures a busy host's, not comparable with a quiet machine's."""
+    return steal is not None and steal > NOISY_STEAL_PCT
+
+
 def merge(paths: list[Path]) -> dict | None:
     """One witness from the per-CPU probes' files."""
     runs = [json.loads(p.read_text()) for p in paths]

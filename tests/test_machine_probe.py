@@ -65,3 +65,11 @@ def test_steal_pct_is_the_stolen_share_of_all_cpu_time():
     assert steal_pct(None, {**b, "steal": 1}) is None
     now = cpu_times()
     assert now is None or set(now) >= {"user", "idle", "steal"}
+
+
+def test_noisy_steal_is_over_the_limit_and_unmeasured_is_not():
+    from rgd.machine_probe import NOISY_STEAL_PCT, steal_is_noisy
+
+    assert steal_is_noisy(NOISY_STEAL_PCT + 0.1)
+    assert not steal_is_noisy(NOISY_STEAL_PCT) and not steal_is_noisy(0.0)
+    assert not steal_is_noisy(None)  # off Linux: no verdict rather than a false alarm

@@ -14,7 +14,7 @@ from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import Session, read_log, render_video, summarize
 from rgd.daemon.tool_artifacts import DEFAULT_ARTIFACTS, resolve_tool_artifacts, stack_args
-from rgd.machine_probe import NOISY_STEAL_PCT, cpu_times, steal_pct
+from rgd.machine_probe import cpu_times, steal_is_noisy, steal_pct
 from rgd.protocol import DEFAULT_LCM_URL
 from sim.config import G1SimConfig
 
@@ -115,7 +115,7 @@ def host_timing(summary: dict, window_ms: tuple[float, float], steal: float | No
         late.append(f"commands reached the robot {lat_p99:.0f} ms after publishing (p99)")
     if period_p99 is not None and period_p99 > 2 * PERIOD_MS:
         late.append(f"the control loop published {period_p99:.0f} ms apart (p99)")
-    if steal is not None and steal > NOISY_STEAL_PCT:
+    if steal_is_noisy(steal):
         late.append(f"the hypervisor took {steal:g} % of the CPU time (steal)")
     return {
         "latency_ms": lat,
@@ -156,11 +156,11 @@ def format_demo(d: dict) -> str:
 def _format_timing(t: dict, log: str) -> str:
     lat, period, (lo, hi) = t["latency_ms"], t["command_period_ms"], t["sim_latency_window_ms"]
     line = (
-        f"timing            command -> applied p50 {_ms(lat.get('p50'))} / p99 "
-        f"{_ms(lat.get('p99'))} ms (the sim adds {lo:g}-{hi:g}),\n"
-        f"                  period p99 {_ms(period.get('p99'))} ms, "
-        f"{_dash(t['deadline_misses'])} missed deadlines, "
-        f"CPU steal {_dash(t.get('cpu_steal_pct'), ' %')}"
+        f"timing            command -> applied p50 {_or_dash(lat.get('p50'), '.1f')} / p99 "
+        f"{_or_dash(lat.get('p99'), '.1f')} ms (the sim adds {lo:g}-{hi:g}),\n"
+        f"                  period p99 {_or_dash(period.get('p99'), '.1f')} ms, "
+        f"{_or_dash(t['deadline_misses'])} missed deadlines, "
+        f"CPU steal {_or_dash(t.get('cpu_steal_pct'), unit=' %')}"
     )
     if t["host_late"]:
         line += (
@@ -170,9 +170,6 @@ def _format_timing(t: dict, log: str) -> str:
     return line
 
 
-def _ms(v: float | None) -> str:
-    return "-" if v is None else f"{v:.1f}"
-
-
-def _dash(v: float | None, unit: str = "") -> str:
-    return "-" if v is None else f"{v:g}{unit}"
+def _or_dash(v: float | None, spec: str = "g", unit: str = "") -> str:
+    """``v`` formatted, or ``-`` for a figure the session did not have."""
+    return "-" if v is None else f"{v:{spec}}{unit}"

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rgd.machine_probe import NOISY_STEAL_PCT
+from rgd.machine_probe import steal_is_noisy
 from sim.geometry import quat_mul, rpy
 from train.metrics.tracking import ClipMetrics, clip_metrics, summarize
 
@@ -118,7 +118,7 @@ def host_line(host: dict | None) -> str | None:
     steal, missed = host.get("cpu_steal_pct"), host.get("daemon_missed_deadlines", 0)
     parts = [f"CPU steal {steal:g} %" if steal is not None else "CPU steal unknown",
              f"daemon missed {missed} of {host.get('daemon_ticks', 0)} deadlines"]  # fmt: skip
-    busy = (steal or 0.0) > NOISY_STEAL_PCT or missed > 0
+    busy = steal_is_noisy(steal) or missed > 0
     note = " (a busy host: not comparable with a quiet machine's figures)" if busy else ""
     return "host: " + ", ".join(parts) + note
 
