@@ -1,20 +1,20 @@
 """Real-time tests on a host that cannot keep real time: a test marked ``realtime`` that fails
-while the hypervisor took at least ``UNFIT_STEAL_PCT`` of the machine's CPU time (``/proc/stat``
-steal, time no process here could run whatever its priority) is reported as not judged (xfail,
-with the figure and the failure), and the session ends with a table of what was judged. On a
-host below the limit a failure is a failure. Loaded by ``tests/conftest.py``."""
+while the hypervisor took more than ``NOISY_STEAL_PCT`` of the machine's CPU time (``/proc/stat``
+steal, time no process here could run whatever its priority; ``steal_is_noisy``, the verdict
+rgd's own reports give) is reported as not judged (xfail, with the figure and the failure),
+and the session ends with a table of what was judged. On a host at or below the limit a
+failure is a failure. Loaded by ``tests/conftest.py``."""
 
 from __future__ import annotations
 
 import pytest
 
-from rgd.machine_probe import NOISY_STEAL_PCT, cpu_times, steal_pct
+from rgd.machine_probe import NOISY_STEAL_PCT, cpu_times, steal_is_noisy, steal_pct
 
 # Official CI hosts stole 49 % in one run; in another the sim applied commands 208 ms after the
 # state they answered; a clean-clone run here failed three no-fault cases at 1-16 % steal with
 # no probe stall over 20 ms (dense steal the witness cannot see). The limit is the one above
 # which rgd's own reports call a host busy; the witness rules in tests.witness judge below it.
-UNFIT_STEAL_PCT = NOISY_STEAL_PCT
 _STEAL = pytest.StashKey["float | None"]()
 _SEEN: list[tuple[str, str, float | None, str]] = []  # (test, outcome, steal %, failure)
 
@@ -32,12 +32,12 @@ def pytest_runtest_makereport(item, call):
     if call.when != "call" or item.get_closest_marker("realtime") is None:
         return
     steal = item.stash.get(_STEAL, None)
-    if rep.failed and steal is not None and steal >= UNFIT_STEAL_PCT:
+    if rep.failed and steal_is_noisy(steal):
         last = str(rep.longrepr).strip().splitlines()[-1][:160] if rep.longrepr else ""
         rep.outcome = "skipped"
         rep.wasxfail = (
             f"not judged: the host was unfit for real time during this test ({steal:.0f} % CPU "
-            f"steal, limit {UNFIT_STEAL_PCT:.0f} %); it failed with: {last}"
+            f"steal, limit {NOISY_STEAL_PCT:.0f} %); it failed with: {last}"
         )
         _SEEN.append((item.nodeid, "not judged", steal, str(rep.longrepr)))
     else:

@@ -1,5 +1,6 @@
 """The real-time gate (tests/realtime_gate.py): a real-time test's failure is not judged only
-while the host's CPU steal is over the limit; other tests and a quiet host fail as usual."""
+while the host's CPU steal is over the limit (``steal_is_noisy``); other tests and a quiet
+host fail as usual."""
 
 from __future__ import annotations
 
@@ -55,8 +56,9 @@ def test_a_failure_at_high_steal_is_reported_as_not_judged(pytester, monkeypatch
     )  # fmt: skip
 
 
-@pytest.mark.parametrize("pct", [0, 4])
+@pytest.mark.parametrize("pct", [0, 4, 5])
 def test_below_the_limit_a_failure_is_a_failure(pytester, monkeypatch, pct):
+    """Up to the limit itself: the gate and rgd's reports call the same hosts busy."""
     _host_with_steal(monkeypatch, pct)
     res = _run(pytester)
     res.assert_outcomes(passed=1, failed=2)

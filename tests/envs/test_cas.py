@@ -48,6 +48,11 @@ def test_disabled_is_uniform_over_the_clip():
     starts = np.array([cas.sample(0, rng) for _ in range(5000)])
     counts = np.bincount(starts // 20, minlength=10)
     assert counts.min() > 400 and counts.max() < 600
+    # the weights still follow the failures (what CAS would have drawn), and the log says
+    # they did not pick the start frames
+    stats = cas.stats()
+    assert stats["sampling"] == 0.0 and stats["max_weight"] > 0.2  # uniform: 0.1
+    assert CausalAdaptiveSampler(np.array([201]), CASConfig()).stats()["sampling"] == 1.0
 
 
 def test_short_clips_and_state_round_trip():

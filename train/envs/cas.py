@@ -56,7 +56,9 @@ class CausalAdaptiveSampler:
         return int(rng.integers(lo, hi))
 
     def stats(self) -> dict[str, float]:
-        """Logged: how far the weights moved from uniform and where failures sit."""
+        """Logged: how far the weights moved from uniform and where failures sit. Disabled,
+        the weights are still updated (what CAS would have drawn from, for the ablation's
+        comparison) and ``sampling`` is 0: they did not pick the start frames."""
         k = self.cfg.intervals
         ent = -(self.weights * np.log(self.weights + 1e-12)).sum(1).mean()
         tot = self.failures.sum(0)
@@ -66,6 +68,7 @@ class CausalAdaptiveSampler:
             "entropy_ratio": float(ent / np.log(k)) if k > 1 else 1.0,
             "failures": float(self.failures.sum()),
             "failure_position": where,
+            "sampling": float(self.cfg.enabled),
         }
 
     def state_dict(self) -> dict:
