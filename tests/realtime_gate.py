@@ -52,7 +52,9 @@ def pytest_terminal_summary(terminalreporter):
     steals = [s for _, _, s, _ in _SEEN if s is not None]
     judged = sum(o != "not judged" for _, o, _, _ in _SEEN)
     span = f"{min(steals):.0f}-{max(steals):.0f} %" if steals else "unknown (no /proc/stat)"
-    tr.line(f"{judged} of {len(_SEEN)} judged; steal during them {span}")
+    busy = sum(steal_is_noisy(s) for s in steals)  # passed there: judged, but on a busy host
+    tr.line(f"{judged} of {len(_SEEN)} judged; steal during them {span}, "
+            f"{busy} above the {NOISY_STEAL_PCT:.0f} % limit")  # fmt: skip
     for nodeid, outcome, steal, failure in _SEEN:
         if outcome == "failed":
             tr.line(f"FAILED ({_steal_words(steal)}): {nodeid}")

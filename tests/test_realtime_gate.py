@@ -50,7 +50,7 @@ def test_a_failure_at_high_steal_is_reported_as_not_judged(pytester, monkeypatch
     res = _run(pytester)
     res.assert_outcomes(passed=1, failed=1, xfailed=1)  # the unmarked test still fails
     res.stdout.fnmatch_lines(
-        ["*1 of 2 judged; steal during them 40-40 %*",
+        ["*1 of 2 judged; steal during them 40-40 %, 2 above the 5 % limit*",
          "NOT JUDGED (40 % steal): test_inner.py::test_late_loop",
          "*assert 88 <= 85*"]
     )  # fmt: skip
@@ -72,6 +72,6 @@ def test_without_steal_counters_a_failure_is_a_failure(pytester, monkeypatch):
     res = _run(pytester)
     res.assert_outcomes(passed=1, failed=2)
     res.stdout.fnmatch_lines(
-        ["*2 of 2 judged; steal during them unknown (no /proc/stat)*",
+        ["*2 of 2 judged; steal during them unknown (no /proc/stat), 0 above the 5 % limit*",
          "FAILED (steal unknown): test_inner.py::test_late_loop"]
     )  # fmt: skip
