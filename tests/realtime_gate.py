@@ -14,7 +14,7 @@ from rgd.machine_probe import NOISY_STEAL_PCT, cpu_times, steal_is_noisy, steal_
 # Official CI hosts stole 49 % in one run; in another the sim applied commands 208 ms after the
 # state they answered; a clean-clone run here failed three no-fault cases at 1-16 % steal with
 # no probe stall over 20 ms (dense steal the witness cannot see). The limit is the one above
-# which rgd's own reports call a host busy; the witness rules in tests.witness judge below it.
+# which rgd's own reports call a host busy; the witness rules in tests.witness judge at or below it.
 _STEAL = pytest.StashKey["float | None"]()
 _SEEN: list[tuple[str, str, float | None, str]] = []  # (test, outcome, steal %, failure)
 
