@@ -124,8 +124,9 @@ def train_rates(data: str, envs: int, iters: int) -> dict:
     }
 
 
-def torchrun_rates(data: str, envs: int, iters: int) -> dict:
-    """Rollout and iteration env steps/s of the default preset under 2 torchrun ranks."""
+def torchrun_rates(data: str, envs: int, iters: int, sets: tuple[str, ...] = ()) -> dict:
+    """Rollout and iteration env steps/s of the default preset under 2 torchrun ranks;
+    ``sets`` are ``--set key=value`` overrides of that preset."""
     import os
     import subprocess
     import sys
@@ -135,14 +136,17 @@ def torchrun_rates(data: str, envs: int, iters: int) -> dict:
                "--nproc-per-node", "2", "-m", "rgd.cli", "train", "teacher", "--data", data,
                "--preset", "default", "--out", tmp, "--quiet", "--stage1-iters",
                str(iters + 1), "--stage2-iters", "0"]  # fmt: skip
+        cmd += [arg for kv in sets for arg in ("--set", kv)]
         env = {**os.environ, "OMP_NUM_THREADS": "1"}
         subprocess.run(cmd, check=True, capture_output=True, env=env)
         with open(f"{tmp}/metrics.jsonl") as f:
             rows = [json.loads(x) for x in f.read().splitlines()][1:]  # skip the warm-up
+    steps_per_iter = rows[0]["perf/env_steps"] / 2  # both ranks; rows[0] is iteration 2
     del envs  # the default preset's 32 envs per rank
     return {
         "rollout": float(np.mean([r["perf/env_steps_per_s"] for r in rows])),
         "iteration": float(np.mean([r["perf/iter_steps_per_s"] for r in rows])),
+        "s_per_iter": float(np.median([steps_per_iter / r["perf/iter_steps_per_s"] for r in rows])),
     }
 
 
