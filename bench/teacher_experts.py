@@ -4,7 +4,7 @@
         [--iters 20] [--rounds 2] [--json out.json]
 
 Each measurement is the default preset under 2 torchrun ranks (how teacher runs are launched
-on 2 cores) with the T24 recipe's overrides (5 ms physics, 200 Hz low-level PD), so the
+on 2 cores) with the T24 recipe's physics overrides (5 ms, 200 Hz low-level PD), so the
 figures compare with the T-runs' logs. Expert counts are interleaved round by round, so a
 host that slows down part-way slows every count alike; the first iteration of each run is
 dropped as warm-up. Prints the median seconds per iteration and env steps/s per count.
