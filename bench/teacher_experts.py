@@ -4,8 +4,9 @@
         [--iters 20] [--rounds 2] [--json out.json]
 
 Each measurement is the default preset under 2 torchrun ranks (how teacher runs are launched
-on 2 cores) with the T24 recipe's physics overrides (5 ms, 200 Hz low-level PD), so the
-figures compare with the T-runs' logs. Expert counts are interleaved round by round, so a
+on 2 cores) with the T24 recipe's physics overrides (5 ms, 200 Hz low-level PD). Fresh runs'
+first iterations are slower than a trained run's, so the figures compare the counts with
+each other, not with the T-runs' logs. Expert counts are interleaved round by round, so a
 host that slows down part-way slows every count alike; the first iteration of each run is
 dropped as warm-up. Prints the median seconds per iteration and env steps/s per count.
 """
@@ -18,20 +19,12 @@ import os
 import statistics
 import sys
 
+from rgd.machine_probe import cpu_times, steal_pct
+
 sys.path.insert(0, os.path.dirname(__file__))
 from env_throughput import torchrun_rates  # noqa: E402
 
 RECIPE = ("env.sim.physics_dt=0.005", "env.sim.lowlevel_hz=200", "eval_every=0")
-
-
-def cpu_ticks() -> tuple[int, int] | None:
-    """(steal, total) jiffies from /proc/stat; two readings give the steal share between."""
-    try:
-        with open("/proc/stat") as f:
-            v = [int(x) for x in f.readline().split()[1:]]
-    except OSError:
-        return None
-    return v[7], sum(v)
 
 
 def main() -> None:
@@ -44,14 +37,13 @@ def main() -> None:
     a = ap.parse_args()
 
     runs: dict[int, list[dict]] = {k: [] for k in a.experts}
-    s0 = cpu_ticks()
+    s0 = cpu_times()
     for r in range(a.rounds):
         for k in a.experts:
             res = torchrun_rates(a.data, 0, a.iters, (*RECIPE, f"net.num_experts={k}"))
             runs[k].append(res)
             print(f"round {r + 1}, {k} experts: {res['s_per_iter']:.3f} s/iteration", flush=True)
-    s1 = cpu_ticks()
-    steal = 100.0 * (s1[0] - s0[0]) / max(1, s1[1] - s0[1]) if s0 and s1 else None
+    steal = steal_pct(s0, cpu_times())
     out = {"iters": a.iters, "rounds": a.rounds, "recipe": RECIPE, "steal_pct": steal, "runs": {}}
     print(f"\n{'experts':>7} {'s/iteration':>12} {'iteration steps/s':>18} {'rollout steps/s':>16}")
     for k, rs in runs.items():
