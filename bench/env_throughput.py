@@ -132,10 +132,12 @@ def torchrun_rates(data: str, envs: int, iters: int, sets: tuple[str, ...] = ())
     import sys
 
     with tempfile.TemporaryDirectory() as tmp:
+        # eval_every=0: no held-out evaluation after the last timed iteration
         cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone",
                "--nproc-per-node", "2", "-m", "rgd.cli", "train", "teacher", "--data", data,
                "--preset", "default", "--out", tmp, "--quiet", "--stage1-iters",
-               str(iters + 1), "--stage2-iters", "0"]  # fmt: skip
+               str(iters + 1), "--stage2-iters", "0",
+               "--set", "eval_every=0"]  # fmt: skip
         cmd += [arg for kv in sets for arg in ("--set", kv)]
         env = {**os.environ, "OMP_NUM_THREADS": "1"}
         subprocess.run(cmd, check=True, capture_output=True, env=env)
