@@ -21,15 +21,18 @@ from train.teacher.evaluate import evaluate, teacher_act
 from train.teacher.runner import run_train_teacher
 
 
-@pytest.fixture(scope="module")
-def coarse_run(dataset, tmp_path_factory):
+def train_coarse(dataset, out, **kw) -> None:
     """A quick teacher trained on 5 ms physics with a 200 Hz low level."""
-    out = tmp_path_factory.mktemp("coarse") / "run"
-    cfg = quick_config(dataset, out, stage1_iters=2, stage2_iters=0, eval_every=0)
+    cfg = quick_config(dataset, out, stage1_iters=2, stage2_iters=0, **kw)
     env = cfg.env.model_dump()
     env["sim"].update(physics_dt=0.005, lowlevel_hz=200.0)
-    cfg = cfg.model_copy(update={"env": TrackingEnvConfig.model_validate(env)})
-    run_train_teacher(cfg)
+    run_train_teacher(cfg.model_copy(update={"env": TrackingEnvConfig.model_validate(env)}))
+
+
+@pytest.fixture(scope="module")
+def coarse_run(dataset, tmp_path_factory):
+    out = tmp_path_factory.mktemp("coarse") / "run"
+    train_coarse(dataset, out, eval_every=0)
     return out
 
 
@@ -58,6 +61,18 @@ def test_own_physics_matches_the_in_training_evaluation(coarse_run, dataset):
     assert res["e_mpkpe"] == pytest.approx(ref.e_mpkpe, abs=1e-9)
     sim = run_eval_teacher(EvalTeacherConfig(teacher=str(coarse_run)))
     assert sim["e_mpjpe"] != pytest.approx(res["e_mpjpe"], abs=1e-9)  # other physics ran
+
+
+def test_in_training_evaluation_on_sim_physics_is_what_eval_teacher_reports(dataset, tmp_path):
+    # eval_physics=sim: best_teacher.pt is picked on the physics rgd eval teacher scores
+    train_coarse(dataset, tmp_path, eval_every=2, eval_physics="sim")
+    held_out = json.loads((tmp_path / "eval" / "eval_000002.json").read_text())
+    assert (held_out["physics_dt"], held_out["lowlevel_hz"]) == (0.002, 500.0)
+    res = run_eval_teacher(EvalTeacherConfig(teacher=str(tmp_path)))
+    assert held_out["summary"]["success"] == res["success"]
+    assert held_out["summary"]["e_mpkpe"] == pytest.approx(res["e_mpkpe"], abs=1e-9)
+    own = run_eval_teacher(EvalTeacherConfig(teacher=str(tmp_path), physics="run"))
+    assert own["e_mpkpe"] != pytest.approx(res["e_mpkpe"], abs=1e-9)
 
 
 def test_latency_option_reaches_the_low_level_and_bad_windows_are_refused(coarse_run, tmp_path):

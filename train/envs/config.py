@@ -257,3 +257,13 @@ class TrackingEnvConfig(RgdConfig):
     )
     rewards: RewardConfig = Field(default_factory=RewardConfig, description="Reward table.")
     seed: int = Field(0, ge=0, description="Seed of resets, randomization and latency.")
+
+
+def on_sim_physics(cfg: TrackingEnvConfig) -> TrackingEnvConfig:
+    """``cfg`` on rgd sim's physics (its timestep and PD rate): a teacher trained on coarser
+    physics is judged on the robot the daemon drives, all else (latency, gains) its own."""
+    base = G1SimConfig()
+    sim = cfg.sim.model_copy(
+        update={"physics_dt": base.physics_dt, "lowlevel_hz": base.lowlevel_hz}
+    )
+    return cfg.model_copy(update={"sim": sim})

@@ -12,8 +12,8 @@ import json
 import time
 from pathlib import Path
 
-from sim.config import G1SimConfig, format_latency_ms
-from train.envs.config import TrackingEnvConfig
+from sim.config import format_latency_ms
+from train.envs.config import TrackingEnvConfig, on_sim_physics
 from train.envs.motion_lib import MotionLibrary
 from train.eval_tracking.config import EvalTeacherConfig
 from train.eval_tracking.report import (
@@ -43,13 +43,7 @@ def run_config(teacher: str | Path) -> dict:
 def env_for(env: dict | None, physics: str) -> TrackingEnvConfig:
     """The run's environment, on rgd sim's physics (``sim``) or on its own (``run``)."""
     cfg = TrackingEnvConfig.model_validate(env or {})
-    if physics == "run":
-        return cfg
-    base = G1SimConfig()
-    sim = cfg.sim.model_copy(
-        update={"physics_dt": base.physics_dt, "lowlevel_hz": base.lowlevel_hz}
-    )
-    return cfg.model_copy(update={"sim": sim})
+    return cfg if physics == "run" else on_sim_physics(cfg)
 
 
 def run_eval_teacher(cfg: EvalTeacherConfig, echo=lambda m: None) -> dict:

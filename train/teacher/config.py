@@ -119,6 +119,12 @@ class TeacherTrainConfig(RgdConfig):
         description="Command latency of the held-out evaluation [ms], MIN:MAX (default: rgd "
         "sim's, 18:30).",
     )
+    eval_physics: Literal["run", "sim"] = Field(
+        "run",
+        description="Physics of the held-out evaluation (and so of best_teacher.pt's pick): "
+        "run: the training env's own; sim: rgd sim's (2 ms timestep, 500 Hz PD), what rgd "
+        "eval teacher reports.",
+    )
     save_every: int = Field(50, ge=1, description="Checkpoint period [iterations].")
     keep_checkpoints: int = Field(3, ge=1, description="Checkpoints kept (older pruned).")
     seed: int = Field(0, ge=0, description="Seed (networks, sampling, environments).")

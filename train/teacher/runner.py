@@ -24,7 +24,7 @@ import torch
 from torch.distributions import Normal
 
 from policies.teacher import TeacherActorCritic
-from train.envs.config import REWARD_TERMS
+from train.envs.config import REWARD_TERMS, on_sim_physics
 from train.envs.motion_lib import MotionLibrary, select_motions, with_slowed_copies
 from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
 from train.metrics.tracking import summarize
@@ -285,7 +285,8 @@ class TeacherTrainer:
         if self.lib_eval is None or not self.dist.main:
             return None
         lat = self.cfg.eval_latency_ms
-        clips = evaluate(teacher_act(self.policy), self.lib_eval, self.cfg.env, latency_ms=lat)
+        env = self.cfg.env if self.cfg.eval_physics == "run" else on_sim_physics(self.cfg.env)
+        clips = evaluate(teacher_act(self.policy), self.lib_eval, env, latency_ms=lat)
         out = summarize(clips)
         (self.run_dir / "eval").mkdir(parents=True, exist_ok=True)
         (self.run_dir / "eval" / f"eval_{self.iteration:06d}.json").write_text(
@@ -293,6 +294,8 @@ class TeacherTrainer:
                 {
                     "summary": out,
                     "latency_ms": list(eval_latency(lat)),
+                    "physics_dt": env.sim.physics_dt,
+                    "lowlevel_hz": env.sim.lowlevel_hz,
                     "clips": [c.to_dict() for c in clips],
                 },
                 indent=1,
