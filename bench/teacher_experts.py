@@ -24,7 +24,7 @@ from rgd.machine_probe import cpu_times, steal_pct
 sys.path.insert(0, os.path.dirname(__file__))
 from env_throughput import torchrun_rates  # noqa: E402
 
-RECIPE = ("env.sim.physics_dt=0.005", "env.sim.lowlevel_hz=200", "eval_every=0")
+RECIPE = ("env.sim.physics_dt=0.005", "env.sim.lowlevel_hz=200")  # torchrun_rates: eval_every=0
 
 
 def main() -> None:

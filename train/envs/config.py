@@ -259,9 +259,12 @@ class TrackingEnvConfig(RgdConfig):
     seed: int = Field(0, ge=0, description="Seed of resets, randomization and latency.")
 
 
-def on_sim_physics(cfg: TrackingEnvConfig) -> TrackingEnvConfig:
-    """``cfg`` on rgd sim's physics (its timestep and PD rate): a teacher trained on coarser
-    physics is judged on the robot the daemon drives, all else (latency, gains) its own."""
+def on_physics(cfg: TrackingEnvConfig, physics: Literal["run", "sim"]) -> TrackingEnvConfig:
+    """``cfg`` as it is (``run``) or on rgd sim's physics (``sim``: its timestep and PD rate),
+    so a teacher trained on coarser physics is judged on the robot the daemon drives, all else
+    (latency, gains) its own."""
+    if physics == "run":
+        return cfg
     base = G1SimConfig()
     sim = cfg.sim.model_copy(
         update={"physics_dt": base.physics_dt, "lowlevel_hz": base.lowlevel_hz}

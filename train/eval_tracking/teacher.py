@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from sim.config import format_latency_ms
-from train.envs.config import TrackingEnvConfig, on_sim_physics
+from train.envs.config import TrackingEnvConfig, on_physics
 from train.envs.motion_lib import MotionLibrary
 from train.eval_tracking.config import EvalTeacherConfig
 from train.eval_tracking.report import (
@@ -42,8 +42,7 @@ def run_config(teacher: str | Path) -> dict:
 
 def env_for(env: dict | None, physics: str) -> TrackingEnvConfig:
     """The run's environment, on rgd sim's physics (``sim``) or on its own (``run``)."""
-    cfg = TrackingEnvConfig.model_validate(env or {})
-    return cfg if physics == "run" else on_sim_physics(cfg)
+    return on_physics(TrackingEnvConfig.model_validate(env or {}), physics)
 
 
 def run_eval_teacher(cfg: EvalTeacherConfig, echo=lambda m: None) -> dict:

@@ -24,7 +24,7 @@ import torch
 from torch.distributions import Normal
 
 from policies.teacher import TeacherActorCritic
-from train.envs.config import REWARD_TERMS, on_sim_physics
+from train.envs.config import REWARD_TERMS, on_physics
 from train.envs.motion_lib import MotionLibrary, select_motions, with_slowed_copies
 from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
 from train.metrics.tracking import summarize
@@ -285,7 +285,7 @@ class TeacherTrainer:
         if self.lib_eval is None or not self.dist.main:
             return None
         lat = self.cfg.eval_latency_ms
-        env = self.cfg.env if self.cfg.eval_physics == "run" else on_sim_physics(self.cfg.env)
+        env = on_physics(self.cfg.env, self.cfg.eval_physics)
         clips = evaluate(teacher_act(self.policy), self.lib_eval, env, latency_ms=lat)
         out = summarize(clips)
         (self.run_dir / "eval").mkdir(parents=True, exist_ok=True)
