@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
-from train.envs.clip_sampling import ClipSampler
+from sim.g1_motion import MotionFileError
+from train.envs.clip_sampling import ClipSampler, check_family_weights, family_multipliers
 from train.envs.config import ClipFailureConfig, DRConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.tracking_env import TrackingEnv
 
@@ -67,3 +69,28 @@ def test_the_env_reports_each_finished_episode_and_keeps_the_rates(lib):
     np.testing.assert_array_equal(other.clips.fail_rate, env.clips.fail_rate)
     env.close()
     other.close()
+
+
+@pytest.mark.parametrize("weighting", ["duration", "uniform", "failure"])
+def test_family_weights_multiply_each_weighting(weighting):
+    plain = ClipSampler(LENGTHS, weighting, ClipFailureConfig())
+    s = ClipSampler(LENGTHS, weighting, ClipFailureConfig(), np.array([4.0, 1.0, 1.0]))
+    w = plain.probs() * [4.0, 1.0, 1.0]
+    np.testing.assert_allclose(s.probs(), w / w.sum())
+
+
+def test_the_env_weights_the_named_family_and_leaves_the_others(lib):
+    assert family_multipliers(["wave", "squat"], {"wave": 3.0}).tolist() == [3.0, 1.0]
+    cfg = TrackingEnvConfig(num_envs=1, nthread=1, dr=DRConfig(enabled=False),
+                            clip_family_weights={"wave": 3.0})  # fmt: skip
+    env = TrackingEnv(cfg, lib)
+    w = lib.length * np.where(np.array(lib.families) == "wave", 3.0, 1.0)
+    np.testing.assert_allclose(env.clips.probs(), w / w.sum())
+    env.close()
+
+
+def test_a_family_weight_must_be_positive_and_name_a_family_with_clips(lib):
+    with pytest.raises(ValidationError, match="greater than 0"):
+        TrackingEnvConfig(clip_family_weights={"wave": 0.0})
+    with pytest.raises(MotionFileError, match=r"\['spin'\] to weight.*squat"):
+        check_family_weights({"spin": 2.0, "wave": 2.0}, lib.families, "data")

@@ -107,3 +107,10 @@ def test_a_split_the_data_does_not_list_is_refused_not_read_as_every_clip(data):
     (data / "g1" / "test.txt").unlink()
     (data / "g1" / "train.txt").unlink()  # a folder without listings: every clip, as before
     assert len(MotionLibrary.from_dir(data, "test").names) == 5
+
+
+def test_teacher_cli_refuses_a_family_weight_without_clips_and_writes_nothing(data, tmp_path):
+    out = tmp_path / "w"
+    r = _teacher(data, out, "--set", 'env.clip_family_weights={"spin": 3}')
+    assert r.returncode == 2 and "['spin'] to weight" in r.stderr, r.stderr[-1500:]
+    assert "squat" in r.stderr and not out.exists()

@@ -2,22 +2,46 @@
 clips in proportion to ``duration x (floor + failure rate)``, the rate an exponential moving
 average over the clip's finished episodes, so the clips the policy still fails get more of the
 samples. CAS then picks the start inside the clip: it moves samples within a clip, this
-between clips (the locomotion clips the policy keeps failing are ~a quarter of the data)."""
+between clips (the locomotion clips the policy keeps failing are ~a quarter of the data).
+``clip_family_weights`` multiply any of the three by a fixed weight per motion family: a
+fine-tune that keeps every family in the mix while the gait clips get four times their share."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from sim.g1_motion import MotionFileError
+from train.data.heldout import FamilyError, require_present
 from train.envs.config import ClipFailureConfig
+
+
+def check_family_weights(weights: dict[str, float], families: list[str], where: str) -> None:
+    """``MotionFileError`` naming the data's families unless each weighted one has clips."""
+    try:
+        require_present(set(weights), set(families), where, " to weight (clip_family_weights)")
+    except FamilyError as e:
+        raise MotionFileError(str(e)) from None
+
+
+def family_multipliers(families: list[str], weights: dict[str, float]) -> np.ndarray:
+    """(C,) each clip's family weight; 1 for a family not named."""
+    return np.array([weights.get(f, 1.0) for f in families], dtype=np.float64)
 
 
 class ClipSampler:
     """Per-clip failure rates (EMA over finished episodes) and the clip draws they imply."""
 
-    def __init__(self, lengths: np.ndarray, weighting: str, cfg: ClipFailureConfig):
+    def __init__(
+        self,
+        lengths: np.ndarray,
+        weighting: str,
+        cfg: ClipFailureConfig,
+        multipliers: np.ndarray | None = None,
+    ):
         self.weighting, self.cfg = weighting, cfg
         self.lengths = np.asarray(lengths, dtype=np.float64)
         self.fail_rate = np.full(len(self.lengths), cfg.initial_rate)
+        self.mult = np.ones(len(self.lengths)) if multipliers is None else multipliers
 
     def probs(self) -> np.ndarray:
         if self.weighting == "uniform":
@@ -26,6 +50,7 @@ class ClipSampler:
             w = self.lengths.copy()
         else:
             w = self.lengths * (self.cfg.floor + self.fail_rate)
+        w = w * self.mult
         return w / w.sum()
 
     def update(self, clip: int, failed: bool) -> None:

@@ -3,7 +3,7 @@ domain randomization and the reward table of DESIGN.md ("Training the teacher").
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import Field, model_validator
 
@@ -246,6 +246,12 @@ class TrackingEnvConfig(RgdConfig):
     )
     clip_failure: ClipFailureConfig = Field(
         default_factory=ClipFailureConfig, description="clip_weighting=failure's settings."
+    )
+    clip_family_weights: dict[str, Annotated[float, Field(gt=0.0, le=100.0)]] = Field(
+        default_factory=dict,
+        description="Weight per motion family multiplying clip_weighting's draw weight (a "
+        'family not named: 1), e.g. {"walk_forward": 4}; each named family must have '
+        "training clips [-].",
     )
     cas: CASConfig = Field(default_factory=CASConfig, description="Causal adaptive sampling.")
     termination: TerminationConfig = Field(

@@ -25,7 +25,7 @@ from train.envs import observations as ob
 from train.envs import rewards as rw
 from train.envs.assist import reference_guides
 from train.envs.cas import CausalAdaptiveSampler
-from train.envs.clip_sampling import ClipSampler
+from train.envs.clip_sampling import ClipSampler, family_multipliers
 from train.envs.config import REWARD_TERMS, TrackingEnvConfig
 from train.envs.curriculum import AssistCurriculum, TerminationCurriculum
 from train.envs.motion_lib import MotionLibrary
@@ -80,7 +80,8 @@ class TrackingEnv:
         self.ticks = round(sim_cfg.lowlevel_hz / CONTROL_HZ)
         self.rng = np.random.default_rng(seed + 7)
         self.cas = CausalAdaptiveSampler(motions.length, cfg.cas, cfg.min_start_frames_left)
-        self.clips = ClipSampler(motions.length, cfg.clip_weighting, cfg.clip_failure)
+        mult = family_multipliers(motions.families, cfg.clip_family_weights)
+        self.clips = ClipSampler(motions.length, cfg.clip_weighting, cfg.clip_failure, mult)
         self.curriculum = TerminationCurriculum(cfg.termination)
         self.assist = AssistCurriculum(cfg.assist)
         self.hist = ob.BatchHistory(n)

@@ -24,6 +24,7 @@ import torch
 from torch.distributions import Normal
 
 from policies.teacher import TeacherActorCritic
+from train.envs.clip_sampling import check_family_weights
 from train.envs.config import REWARD_TERMS, on_physics
 from train.envs.motion_lib import MotionLibrary, select_motions, with_slowed_copies
 from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
@@ -83,6 +84,7 @@ class TeacherTrainer:
         self.lib_all = MotionLibrary.from_motions(
             with_slowed_copies([m for _, m in motions], sc.speeds, sc.families)
         )
+        check_family_weights(cfg.env.clip_family_weights, self.lib_all.families, str(cfg.data))
         self.lib_eval = self._eval_library()
         torch.manual_seed(cfg.seed)
         self.policy = TeacherActorCritic(cfg.net)
