@@ -84,6 +84,16 @@ def test_dagger_passes_its_stand_start_share_to_the_env():
     assert student_env_config(TrackingEnvConfig().model_dump(), cfg).stand_start_prob == 0.3
 
 
+def test_student_keeps_or_replaces_the_teachers_family_weights():
+    from train.student.config import StudentTrainConfig
+    from train.student.runner import student_env_config
+
+    teacher = TrackingEnvConfig(clip_family_weights={"walk_forward": 4.0}).model_dump()
+    weights = [student_env_config(teacher, StudentTrainConfig(clip_family_weights=w))
+               .clip_family_weights for w in (None, {}, {"march": 2.0})]  # fmt: skip
+    assert weights == [{"walk_forward": 4.0}, {}, {"march": 2.0}]
+
+
 def test_observation_layout_and_student_history(lib):
     env = make(lib, num_envs=2)
     assert env.obs.shape == (2, 5 * 75 + 62 + 69) and env.obs_dim == 506

@@ -94,3 +94,23 @@ def test_nan_stops_with_step_and_env_keeping_last_checkpoint(
     assert sorted(ckpt.glob("ckpt_*.pt")) == good
     assert json.loads((ckpt / "latest.json").read_text())["iteration"] == 2
     assert (tmp_path / "run" / "student.pt").stat().st_mtime_ns == final  # not overwritten
+
+
+def test_family_weights_must_name_the_students_families(
+    student_data, autoencoder_run, teacher_file, tmp_path
+):
+    from sim.g1_motion import MotionFileError
+
+    blob = torch.load(teacher_file, weights_only=False)
+    blob["env"]["clip_family_weights"] = {"walk_forward": 4.0}  # a family this data lacks
+    weighted = tmp_path / "weighted_teacher.pt"
+    torch.save(blob, weighted)
+    cfg = quick_student_config(student_data, weighted, autoencoder_run, tmp_path / "run",
+                               iterations=1, export=False)  # fmt: skip
+    with pytest.raises(MotionFileError, match=r"walk_forward.*clip_family_weights"):
+        run_train_student(cfg)
+    assert not (tmp_path / "run").exists()  # refused before anything was written
+    run_train_student(cfg.model_copy(update={"clip_family_weights": {"squat": 2.0}}))
+    env = json.loads((tmp_path / "run" / "env.json").read_text())
+    assert env["clip_family_weights"] == {"squat": 2.0}
+    assert env["termination"]["schedule"] == "fixed"  # the student's env, not the teacher's

@@ -10,6 +10,9 @@ from pydantic import Field, model_validator
 from rgd.config import RgdConfig
 from sim.config import G1SimConfig
 
+# a draw-weight multiplier per motion family name (a family not named: 1)
+FamilyWeights = dict[str, Annotated[float, Field(gt=0.0, le=100.0)]]
+
 
 def _train_sim() -> G1SimConfig:
     # the rgd sim low level (2 ms physics, 500 Hz PD); training latency is U(20, 40) ms
@@ -247,7 +250,7 @@ class TrackingEnvConfig(RgdConfig):
     clip_failure: ClipFailureConfig = Field(
         default_factory=ClipFailureConfig, description="clip_weighting=failure's settings."
     )
-    clip_family_weights: dict[str, Annotated[float, Field(gt=0.0, le=100.0)]] = Field(
+    clip_family_weights: FamilyWeights = Field(
         default_factory=dict,
         description="Weight per motion family multiplying clip_weighting's draw weight (a "
         'family not named: 1), e.g. {"walk_forward": 4}; each named family must have '

@@ -21,6 +21,7 @@ from policies.manifest import MANIFEST_FILE
 from rgd.config import RgdConfig, register_preset
 from rgd.daemon.config import ServeConfig
 from train.data.heldout import ExcludeFamilies
+from train.envs.config import FamilyWeights
 
 _SERVE = ServeConfig.model_fields  # the idle latent as rgd serve makes it, by default
 SETTLE_S = _SERVE["settle_max_s"].default  # default/paper: episodes as long as serve's settle
@@ -109,6 +110,13 @@ class StudentTrainConfig(RgdConfig):
     train_split: str = Field("train", description="Split list the student trains on.")
     max_clips: int | None = Field(None, ge=1, description="Use at most this many clips.")
     exclude_families: ExcludeFamilies = ()
+    clip_family_weights: FamilyWeights | None = Field(
+        None,
+        description="Weight per motion family of the clips DAgger draws (as the teacher's "
+        "env.clip_family_weights). None: the teacher's own; {}: none (each clip by "
+        "clip_weighting alone). Each named family must have clips in the student's selection "
+        "[-].",
+    )
     num_envs: int = Field(32, ge=1, le=8192, description="Environments.")
     nthread: int = Field(2, ge=1, le=64, description="Physics threads.")
     domain_randomization: bool = Field(True, description="Randomize as the teacher's env did.")

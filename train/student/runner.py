@@ -20,6 +20,7 @@ import torch
 
 from policies.observation import layout_manifest
 from policies.student import build_student
+from train.envs.clip_sampling import check_family_weights
 from train.envs.config import AssistConfig, DRConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary, select_motions
 from train.envs.tracking_env import TrackingEnv
@@ -46,6 +47,7 @@ from train.teacher.runner import TrainingStopped, _Stop
 
 Progress = Callable[[int, int, dict], None]
 STUDENT_FILE = "student.pt"
+ENV_FILE = "env.json"
 PROBE_SIZE = 1024
 
 
@@ -59,8 +61,11 @@ def data_hash(paths: list[Path]) -> str:
 
 def student_env_config(teacher_env: dict, cfg: StudentTrainConfig) -> TrackingEnvConfig:
     """The teacher's environment (its action mode and observation sizes must hold), with the
-    student run's env count, seed, fixed termination and randomization switch."""
+    student run's env count, seed, fixed termination, randomization switch and, where the run
+    names them, its own family draw weights."""
     fields = {**teacher_env, "num_envs": cfg.num_envs, "nthread": cfg.nthread, "seed": cfg.seed}
+    if cfg.clip_family_weights is not None:
+        fields["clip_family_weights"] = cfg.clip_family_weights
     fields["hold_s"] = cfg.dagger.settle_s
     fields["stand_start_prob"] = cfg.dagger.stand_start_prob
     thr = cfg.dagger.termination_m
@@ -88,6 +93,8 @@ class StudentTrainer:
         sel = select_motions(cfg.data, cfg.train_split, cfg.max_clips, cfg.exclude_families)
         self.motions = [m for _, m in sel]
         self.lib = MotionLibrary.from_motions(self.motions)
+        # the teacher's weights too: a weighted family the student dropped is refused, not 1
+        check_family_weights(self.env_cfg.clip_family_weights, self.lib.families, str(cfg.data))
         self.data_hash = data_hash([p for p, _ in sel])
         self.explicit = cfg.net.kind == "explicit"
         if cfg.needs_idle_latent and cfg.generator is None:
@@ -125,6 +132,7 @@ class StudentTrainer:
         from torch.utils.tensorboard import SummaryWriter
 
         cfg.save(self.run_dir / "config.json")
+        self.env_cfg.save(self.run_dir / ENV_FILE)  # what DAgger ran in, teacher's fields too
         self.writer = SummaryWriter(str(self.run_dir / "tb"))
 
     def _ddim_steps(self) -> int:
