@@ -107,8 +107,11 @@ def test_family_weights_must_name_the_students_families(
     torch.save(blob, weighted)
     cfg = quick_student_config(student_data, weighted, autoencoder_run, tmp_path / "run",
                                iterations=1, export=False)  # fmt: skip
-    with pytest.raises(MotionFileError, match=r"walk_forward.*clip_family_weights"):
+    with pytest.raises(MotionFileError, match=r"walk_forward.*clip_family_weights.*teacher's"):
         run_train_student(cfg)
+    with pytest.raises(MotionFileError, match=r"\['march'\]") as e:  # the student's own
+        run_train_student(cfg.model_copy(update={"clip_family_weights": {"march": 2.0}}))
+    assert "teacher's" not in str(e.value)
     assert not (tmp_path / "run").exists()  # refused before anything was written
     run_train_student(cfg.model_copy(update={"clip_family_weights": {"squat": 2.0}}))
     env = json.loads((tmp_path / "run" / "env.json").read_text())

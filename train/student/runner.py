@@ -20,6 +20,7 @@ import torch
 
 from policies.observation import layout_manifest
 from policies.student import build_student
+from sim.g1_motion import MotionFileError
 from train.envs.clip_sampling import check_family_weights
 from train.envs.config import AssistConfig, DRConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary, select_motions
@@ -93,8 +94,7 @@ class StudentTrainer:
         sel = select_motions(cfg.data, cfg.train_split, cfg.max_clips, cfg.exclude_families)
         self.motions = [m for _, m in sel]
         self.lib = MotionLibrary.from_motions(self.motions)
-        # the teacher's weights too: a weighted family the student dropped is refused, not 1
-        check_family_weights(self.env_cfg.clip_family_weights, self.lib.families, str(cfg.data))
+        self._check_draw_weights()
         self.data_hash = data_hash([p for p, _ in sel])
         self.explicit = cfg.net.kind == "explicit"
         if cfg.needs_idle_latent and cfg.generator is None:
@@ -134,6 +134,19 @@ class StudentTrainer:
         cfg.save(self.run_dir / "config.json")
         self.env_cfg.save(self.run_dir / ENV_FILE)  # what DAgger ran in, teacher's fields too
         self.writer = SummaryWriter(str(self.run_dir / "tb"))
+
+    def _check_draw_weights(self) -> None:
+        """The teacher's weights too: a weighted family the student dropped is refused, not 1."""
+        cfg = self.cfg
+        try:
+            check_family_weights(self.env_cfg.clip_family_weights, self.lib.families, cfg.data)
+        except MotionFileError as e:
+            if cfg.clip_family_weights is not None:
+                raise
+            raise MotionFileError(
+                f"{e}; the weights are the teacher's ({cfg.teacher}): give the student its "
+                "own with --set 'clip_family_weights={...}' ({} for none)"
+            ) from None
 
     def _ddim_steps(self) -> int:
         return 1 if self.cfg.net.kind == "mlp" else self.cfg.net.ddim_steps
