@@ -67,6 +67,26 @@ def test_nan_stops_naming_iteration_and_env_and_keeps_the_checkpoint(dataset, tm
     tr.close()
 
 
+def test_keep_evaluated_keeps_every_evaluated_network_past_pruning(dataset, tmp_path):
+    from train.teacher import checkpoint as ck
+
+    cfg = quick_config(dataset, tmp_path, stage1_iters=3, stage2_iters=0, eval_every=1,
+                       eval_clips=1, eval_latency_ms=0, save_every=1, keep_checkpoints=1,
+                       keep_evaluated=True)  # fmt: skip
+    run_train_teacher(cfg)
+    assert len(list((tmp_path / "checkpoints").glob("ckpt_??????.pt"))) == 1  # pruned
+    kept = sorted((tmp_path / "evaluated").glob("*.pt"))
+    assert [p.name for p in kept] == [f"teacher_00000{i}.pt" for i in (1, 2, 3)]
+    blobs = [torch.load(p, weights_only=False) for p in kept]
+    assert [b["iteration"] for b in blobs] == [1, 2, 3]
+    final = torch.load(tmp_path / "teacher.pt", weights_only=False)["state_dict"]
+    for k, v in final.items():  # the last evaluated network is the final one, not another
+        torch.testing.assert_close(blobs[-1]["state_dict"][k], v, rtol=0, atol=0)
+    k = next(k for k, v in final.items() if v.is_floating_point() and "weight" in k)
+    assert not torch.equal(blobs[0]["state_dict"][k], final[k])  # PPO moved it since
+    assert ck.load_teacher(kept[0])[1]["num_envs"] == cfg.env.num_envs  # loads as a teacher
+
+
 def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_path):
     cfg = quick_config(
         dataset, tmp_path, stage1_iters=2, stage2_iters=1, eval_every=3, eval_latency_ms=0

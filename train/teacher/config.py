@@ -127,6 +127,13 @@ class TeacherTrainConfig(RgdConfig):
     )
     save_every: int = Field(50, ge=1, description="Checkpoint period [iterations].")
     keep_checkpoints: int = Field(3, ge=1, description="Checkpoints kept (older pruned).")
+    keep_evaluated: bool = Field(
+        False,
+        description="Keep the networks of every held-out evaluation as "
+        "RUN/evaluated/teacher_<iteration>.pt (teacher.pt's format, never pruned; 2.7 MB at "
+        "the default size), so any point of the learning curve can be evaluated or "
+        "distilled later.",
+    )
     seed: int = Field(0, ge=0, description="Seed (networks, sampling, environments).")
     torch_threads: int = Field(1, ge=1, le=64, description="Torch intra-op threads per rank.")
     init_from: str | None = Field(

@@ -7,7 +7,8 @@ and stage ``general``: PPO on the kept clips, warm-started from the first policy
 (one line per iteration: return, every reward term, CAS, curriculum, env steps/s, losses,
 evaluations), ``tb/`` (the same as TensorBoard scalars), ``checkpoints/`` and
 ``teacher.pt`` (the final networks), and ``best_teacher.pt`` with ``best.json`` (the networks
-of the evaluation with the highest held-out success so far).
+of the evaluation with the highest held-out success so far); with ``keep_evaluated``,
+``evaluated/teacher_<it>.pt`` (the networks of every evaluation).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from train.teacher.evaluate import eval_latency, evaluate, filter_errors, teache
 from train.teacher.ppo import PPO, RolloutBuffer, gae
 
 Progress = Callable[[int, int, dict], None]
-BEST, BEST_TEACHER = "best.json", "best_teacher.pt"
+BEST, BEST_TEACHER, EVALUATED = "best.json", "best_teacher.pt", "evaluated"
 
 
 class TrainingStopped(RuntimeError):
@@ -364,6 +365,13 @@ class TeacherTrainer:
         ck.atomic_json({"iteration": self.iteration, "key": key, "summary": summary}, path)
         return True
 
+    def keep_evaluated(self) -> Path | None:
+        """The evaluated networks under ``evaluated/`` (``keep_evaluated``): the pruned
+        checkpoints would lose the curve's points that ``best_teacher.pt`` does not hold."""
+        if not (self.cfg.keep_evaluated and self.dist.main):
+            return None
+        return self._save_teacher(f"{EVALUATED}/teacher_{self.iteration:06d}.pt")
+
     def finish(self) -> Path | None:
         return self._save_teacher("teacher.pt") if self.dist.main else None
 
@@ -392,6 +400,7 @@ def run_train_teacher(
                     if ev:
                         row.update({f"eval/{k}": v for k, v in ev.items() if v is not None})
                         row["eval/best"] = trainer.keep_best(ev)
+                        trainer.keep_evaluated()
                 trainer.log(row)
                 if progress is not None and dist.main:
                     progress(it, cfg.total_iters, row)
