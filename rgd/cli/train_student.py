@@ -51,7 +51,8 @@ def _config(
                 fail(f"cannot resume {out}: {why}")
             keep = {k: v for k, v in fields.items()
                     if k in ("teacher", "data", "autoencoder", "iterations")}  # fmt: skip
-            return StudentTrainConfig.model_validate({**cfg.model_dump(), **keep})
+            # the folder resumed is the one written to, even if it was copied or moved
+            return StudentTrainConfig.model_validate({**cfg.model_dump(), **keep, "out": str(out)})
         base = get_preset("train.student", preset)
         net = fields.pop("kind", None)
         merged = {**base.model_dump(), **fields}

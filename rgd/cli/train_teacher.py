@@ -60,8 +60,9 @@ def _config(
             if why:
                 fail(f"cannot resume {out}: {why}")
             keep = {k: v for k, v in overrides.items() if k in ("stage1_iters", "stage2_iters")}
+            # the folder resumed is the one written to, even if it was copied or moved
             return TeacherTrainConfig.model_validate(
-                {**cfg.model_dump(), "data": str(data), **keep}
+                {**cfg.model_dump(), "data": str(data), **keep, "out": str(out)}
             )
         base = get_preset("train.teacher", preset)
         fields = {**base.model_dump(), "data": str(data), **overrides}
