@@ -15,12 +15,15 @@ from train.data.heldout import FamilyError, require_present
 from train.envs.config import ClipFailureConfig
 
 
-def check_family_weights(weights: dict[str, float], families: list[str], where: str) -> None:
-    """``MotionFileError`` naming the data's families unless each weighted one has clips."""
+def check_family_weights(
+    weights: dict[str, float], families: list[str], where: str, hint: str = ""
+) -> None:
+    """``MotionFileError`` naming the data's families unless each weighted one has clips
+    (``hint``: appended, e.g. where the weights came from)."""
     try:
         require_present(set(weights), set(families), where, " to weight (clip_family_weights)")
     except FamilyError as e:
-        raise MotionFileError(str(e)) from None
+        raise MotionFileError(f"{e}{hint}") from None
 
 
 def family_multipliers(families: list[str], weights: dict[str, float]) -> np.ndarray:

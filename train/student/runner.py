@@ -20,7 +20,6 @@ import torch
 
 from policies.observation import layout_manifest
 from policies.student import build_student
-from sim.g1_motion import MotionFileError
 from train.envs.clip_sampling import check_family_weights
 from train.envs.config import AssistConfig, DRConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary, select_motions
@@ -138,15 +137,11 @@ class StudentTrainer:
     def _check_draw_weights(self) -> None:
         """The teacher's weights too: a weighted family the student dropped is refused, not 1."""
         cfg = self.cfg
-        try:
-            check_family_weights(self.env_cfg.clip_family_weights, self.lib.families, cfg.data)
-        except MotionFileError as e:
-            if cfg.clip_family_weights is not None:
-                raise
-            raise MotionFileError(
-                f"{e}; the weights are the teacher's ({cfg.teacher}): give the student its "
-                "own with --set 'clip_family_weights={...}' ({} for none)"
-            ) from None
+        hint = ""
+        if cfg.clip_family_weights is None:  # inherited: say so, and how to override
+            hint = (f"; the weights are the teacher's ({cfg.teacher}): give the student its "
+                    "own with --set 'clip_family_weights={...}' ({} for none)")  # fmt: skip
+        check_family_weights(self.env_cfg.clip_family_weights, self.lib.families, cfg.data, hint)
 
     def _ddim_steps(self) -> int:
         return 1 if self.cfg.net.kind == "mlp" else self.cfg.net.ddim_steps
