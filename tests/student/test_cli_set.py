@@ -35,14 +35,8 @@ def test_set_on_a_resumed_run_is_refused(tmp_path, capsys):
 
 
 def test_a_resumed_copy_writes_to_itself_not_the_original(tmp_path):
-    from rgd.cli.train_teacher import _config as teacher_config
-
     cfg = _config("quick", tmp_path / "a", False, {"teacher": "t", "data": "d"})
-    tcfg = teacher_config(tmp_path / "d", "quick", tmp_path / "a", False, {}, None)
     copy = tmp_path / "copy"
     copy.mkdir()
-    for c, name in ((cfg, "config.json"), (tcfg, "teacher.json")):
-        (copy / name).write_text(json.dumps(c.model_dump(mode="json")))
+    (copy / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
     assert _config("quick", copy, True, {}).out == str(copy)
-    (copy / "config.json").write_text((copy / "teacher.json").read_text())
-    assert teacher_config(tmp_path / "d", "quick", copy, True, {}, None).out == str(copy)

@@ -78,3 +78,13 @@ def test_set_overrides_are_recorded_checked_and_refused_on_resume(dataset, tmp_p
                            capture_output=True, text=True)  # fmt: skip
         assert r.returncode == 2 and why in r.stderr, (bad, r.stderr[-500:])
         assert not (tmp_path / "x").exists()
+
+
+def test_a_resumed_copy_writes_to_itself_not_the_original(tmp_path):
+    from rgd.cli.train_teacher import _config
+
+    cfg = _config(tmp_path / "d", "quick", tmp_path / "a", False, {}, None)
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    (copy / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
+    assert _config(tmp_path / "d", "quick", copy, True, {}, None).out == str(copy)
