@@ -32,6 +32,35 @@ def _headline(row: dict) -> str:
     )
 
 
+def kept_mismatch(saved: StudentTrainConfig, fields: dict) -> str | None:
+    """Why a resumed run cannot take the ``--kind`` or ``--family-teacher`` given: its
+    network and its labelling teachers are the saved run's."""
+    kept = {"kind": saved.net.kind, "family_teachers": saved.family_teachers}
+    for k, old in kept.items():
+        new = fields.get(k)
+        if new is not None and new != old:
+            return f"the run was trained with {k}={old!r}, not {new!r} (leave it out)"
+    return None
+
+
+def family_teacher_fields(items: list[str] | None) -> dict:
+    """``--family-teacher walk_forward,march=FILE`` (repeatable) as ``family_teachers``."""
+    from train.data.heldout import parse_families
+
+    if not items:
+        return {}
+    out: dict[str, str] = {}
+    for item in items:
+        fams, sep, path = item.partition("=")
+        if not sep or not fams.strip() or not path.strip():
+            fail(f"--family-teacher {item!r}: give FAMILY[,FAMILY...]=TEACHER_FILE")
+        for f in parse_families(fams):
+            if f in out and out[f] != path.strip():
+                fail(f"--family-teacher: {f} is given two teachers ({out[f]}, {path.strip()})")
+            out[f] = path.strip()
+    return {"family_teachers": out}
+
+
 def _config(
     preset: str, out: Path | None, resume: bool, fields: dict, sets: list[str] | None = None
 ) -> StudentTrainConfig:
@@ -46,7 +75,7 @@ def _config(
             if sets:
                 fail(f"cannot resume {out} with --set: a resumed run keeps its config")
             cfg = StudentTrainConfig.load(saved)
-            why = resume_mismatch(cfg.model_dump(), fields)
+            why = resume_mismatch(cfg.model_dump(), fields) or kept_mismatch(cfg, fields)
             if why:
                 fail(f"cannot resume {out}: {why}")
             keep = {k: v for k, v in fields.items()
@@ -72,8 +101,12 @@ def student_cmd(
     autoencoder: Annotated[str | None, typer.Option(help=_H("autoencoder"))] = None,
     generator: Annotated[str | None, typer.Option(help=_H("generator"))] = None,
     kind: Annotated[
-        str, typer.Option(help="Student: diffusion, mlp or explicit (reference-conditioned).")
-    ] = "diffusion",
+        str | None,
+        typer.Option(
+            help="Student: diffusion (the default), mlp or explicit (reference-conditioned); "
+            "with --resume, the run's own (another is refused)."
+        ),
+    ] = None,
     latents: Annotated[str | None, typer.Option(help=_H("latents"))] = None,
     preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
     out: Annotated[Path | None, typer.Option(help=_H("out"))] = None,
@@ -85,6 +118,14 @@ def student_cmd(
     max_clips: Annotated[int | None, typer.Option(help=_H("max_clips"))] = None,
     seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
     exclude_families: ExcludeOpt = None,
+    family_teacher: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="FAMILY[,FAMILY...]=TEACHER_FILE: that teacher labels the states of those "
+            "families' clips, --teacher the rest (repeat for more groups; "
+            "family_teachers)."
+        ),
+    ] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="No progress bar.")] = False,
     set_: SetOpt = None,
 ) -> None:
@@ -95,6 +136,7 @@ def student_cmd(
     from train.language.models import ModelFileError
     from train.student.latents import LatentError
     from train.student.runner import TrainingStopped, run_train_student
+    from train.student.teachers import TeacherMismatch
 
     fields = {"teacher": teacher, "data": data, "autoencoder": autoencoder,
               "generator": generator, "kind": kind, "latents": latents,
@@ -105,6 +147,7 @@ def student_cmd(
     fields = {
         **{k: v for k, v in fields.items() if v is not None},
         **exclude_fields(exclude_families),
+        **family_teacher_fields(family_teacher),
     }
     cfg = _config(preset, out, resume, fields, set_)
     try:
@@ -113,7 +156,8 @@ def student_cmd(
         else:
             with IterationBar("student", _headline) as bar:
                 res = run_train_student(cfg, resume=resume, progress=bar)
-    except (FileNotFoundError, MotionFileError, ModelFileError, LatentError, ExportError) as e:
+    except (FileNotFoundError, MotionFileError, ModelFileError, LatentError, ExportError,
+            TeacherMismatch) as e:  # fmt: skip
         fail(str(e))
     except TrainingStopped as e:
         fail(str(e), code=3)

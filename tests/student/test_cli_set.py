@@ -40,3 +40,37 @@ def test_a_resumed_copy_writes_to_itself_not_the_original(tmp_path):
     copy.mkdir()
     (copy / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
     assert _config("quick", copy, True, {}).out == str(copy)
+
+
+def _saved_run(tmp_path, **fields):
+    cfg = _config("quick", tmp_path / "s", False, {"teacher": "t", "data": "d", **fields})
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
+    return cfg
+
+
+@pytest.mark.parametrize(
+    ("given", "said"),
+    [({"kind": "diffusion"}, "kind='mlp', not 'diffusion'"),
+     ({"family_teachers": {"march": "g.pt"}}, "family_teachers={}, not {'march': 'g.pt'}")],
+)  # fmt: skip
+def test_a_resume_refuses_another_kind_or_teachers_than_the_runs(tmp_path, capsys, given, said):
+    _saved_run(tmp_path, kind="mlp")
+    assert _config("quick", tmp_path / "s", True, {"kind": "mlp"}).net.kind == "mlp"
+    assert _config("quick", tmp_path / "s", True, {}).net.kind == "mlp"  # --kind left out
+    with pytest.raises(typer.Exit):
+        _config("quick", tmp_path / "s", True, given)
+    assert said in capsys.readouterr().err
+
+
+def test_family_teacher_option_names_one_teacher_per_family(capsys):
+    from rgd.cli.train_student import family_teacher_fields
+
+    got = family_teacher_fields(["walk_forward,march=g.pt", "wave_right=w.pt"])
+    assert got == {"family_teachers": {"walk_forward": "g.pt", "march": "g.pt",
+                                       "wave_right": "w.pt"}}  # fmt: skip
+    for bad, said in [(["march"], "FAMILY[,FAMILY...]=TEACHER_FILE"),
+                      (["march=a.pt", "march=b.pt"], "march is given two teachers")]:  # fmt: skip
+        with pytest.raises(typer.Exit):
+            family_teacher_fields(bad)
+        assert said in capsys.readouterr().err

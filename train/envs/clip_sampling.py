@@ -8,6 +8,8 @@ fine-tune that keeps every family in the mix while the gait clips get four times
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 import numpy as np
 
 from sim.g1_motion import MotionFileError
@@ -15,15 +17,22 @@ from train.data.heldout import FamilyError, require_present
 from train.envs.config import ClipFailureConfig
 
 
+def require_clips_of(
+    wanted: Iterable[str], families: list[str], where: str, purpose: str, hint: str = ""
+) -> None:
+    """``MotionFileError`` naming the data's families unless each of ``wanted`` has clips
+    (``purpose``: what they are wanted for; ``hint``: appended, e.g. where they came from)."""
+    try:
+        require_present(set(wanted), set(families), where, purpose)
+    except FamilyError as e:
+        raise MotionFileError(f"{e}{hint}") from None
+
+
 def check_family_weights(
     weights: dict[str, float], families: list[str], where: str, hint: str = ""
 ) -> None:
-    """``MotionFileError`` naming the data's families unless each weighted one has clips
-    (``hint``: appended, e.g. where the weights came from)."""
-    try:
-        require_present(set(weights), set(families), where, " to weight (clip_family_weights)")
-    except FamilyError as e:
-        raise MotionFileError(f"{e}{hint}") from None
+    """Each weighted family has clips (else ``MotionFileError``, see ``require_clips_of``)."""
+    require_clips_of(weights, families, where, " to weight (clip_family_weights)", hint)
 
 
 def family_multipliers(families: list[str], weights: dict[str, float]) -> np.ndarray:

@@ -117,6 +117,14 @@ class StudentTrainConfig(RgdConfig):
         "clip_weighting alone). Each named family must have clips in the student's selection "
         "[-].",
     )
+    family_teachers: dict[str, str] = Field(
+        {},
+        description="A teacher file per motion family: the states of that family's clips are "
+        "labelled by it, the others' by --teacher (specialists distilled into one student, "
+        "e.g. a gait fine-tune for the gait families). Each family must have clips in the "
+        "student's selection; each teacher must share --teacher's action mode and "
+        "observation sizes. {}: --teacher labels every clip.",
+    )
     num_envs: int = Field(32, ge=1, le=8192, description="Environments.")
     nthread: int = Field(2, ge=1, le=64, description="Physics threads.")
     domain_randomization: bool = Field(True, description="Randomize as the teacher's env did.")

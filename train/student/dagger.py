@@ -7,7 +7,8 @@ Each control step, for all N envs at once:
    ``policies.observation.proprio`` as the daemon builds it) and the latent token of the
    env's clip at its elapsed time (``ClipLatents``), or the 69 reference targets for the
    explicit-reference student;
-2. the teacher's action on its own observation, turned into absolute joint targets
+2. the teacher's action on its own observation (with ``family_teachers``, the teacher of the
+   env's clip: ``train.student.teachers``), turned into absolute joint targets
    (``TrackingEnv.teacher_targets``: around the next reference frame for a residual
    teacher) and re-expressed as the student's home-relative action ``(q - home) / 0.25``,
    the label;
@@ -30,9 +31,9 @@ from torch import nn
 
 from policies.observation import ACTION_DIM, HISTORY_DIM, REFERENCE_DIM, action_to_q, q_to_action
 from policies.student_fast import fast_student
-from policies.teacher import TeacherActorCritic
 from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
 from train.student.latents import ClipLatents, IdleLatents
+from train.student.teachers import LabelTeachers
 
 
 class NonFiniteRollout(RuntimeError):
@@ -111,7 +112,7 @@ class DaggerCollector:
     def __init__(
         self,
         env: TrackingEnv,
-        teacher: TeacherActorCritic,
+        teachers: LabelTeachers,
         student: nn.Module,
         latents: ClipLatents | None,
         buffer: ReplayBuffer,
@@ -125,7 +126,7 @@ class DaggerCollector:
             raise ValueError("a latent-conditioned student needs latents")
         if latents is not None and latents.num_clips != env.lib.num_clips:
             raise ValueError(f"latents for {latents.num_clips} clips, env has {env.lib.num_clips}")
-        self.env, self.teacher, self.student = env, teacher, student
+        self.env, self.teachers, self.student = env, teachers, student
         self.latents, self.buffer, self.explicit = latents, buffer, explicit
         self.ddim_steps, self.noise = ddim_steps, noise
         self.rng = np.random.default_rng(seed + 17)
@@ -160,9 +161,9 @@ class DaggerCollector:
         return z
 
     def labels(self) -> tuple[np.ndarray, np.ndarray]:
-        """The teacher's absolute targets (N, 23) and their home-relative form (the labels)."""
-        with torch.no_grad():
-            a = self.teacher.action_mean(torch.as_tensor(self.env.obs)).double().numpy()
+        """The teachers' absolute targets (N, 23), each env by its clip's teacher, and their
+        home-relative form (the labels)."""
+        a = self.teachers.action_mean(self.env.obs, self.env.clip)
         q = self.env.teacher_targets(a)
         return q, q_to_action(q).astype(np.float32)
 

@@ -31,7 +31,7 @@ from train.language.export import generation_metrics
 from train.language.report import RESULT_JSON
 from train.student.config import is_artifact_dir
 from train.student.runner import STUDENT_FILE
-from train.teacher.checkpoint import teacher_excluded_families
+from train.student.teachers import families_unseen_by_labellers
 
 PLACEHOLDER_GENERATOR = (
     "untrained placeholder (policies.export.random_modules); re-export with a trained generator"
@@ -103,8 +103,9 @@ def export_student(
         "student": tc, "iteration": blob["iteration"], "teacher": tc["teacher"],
         "latent_sources": blob.get("latent_sources"), "autoencoder_run": tc.get("autoencoder"),
     }  # fmt: skip
+    labellers = tc["teacher"], tc.get("family_teachers", {})
     held = {"student": list(tc.get("exclude_families", [])),
-            "teacher": teacher_excluded_families(tc["teacher"])}  # fmt: skip
+            "teacher": families_unseen_by_labellers(*labellers)}  # fmt: skip
     gen_src = str(generator) if generator is not None else tc.get("generator")
     metrics = tracking_metrics(tracking, student.cfg.kind)
     art = Path(out) if out is not None else run / "artifact"

@@ -42,6 +42,7 @@ from train.student.latents import (
     generator_sha256,
     load_generator_runner,
 )
+from train.student.teachers import LabelTeachers
 from train.teacher import checkpoint as ck
 from train.teacher.runner import TrainingStopped, _Stop
 
@@ -94,6 +95,10 @@ class StudentTrainer:
         self.motions = [m for _, m in sel]
         self.lib = MotionLibrary.from_motions(self.motions)
         self._check_draw_weights()
+        self.teachers = LabelTeachers.load(
+            self.teacher, teacher_env, str(cfg.teacher), cfg.family_teachers, self.lib.families,
+            cfg.data,
+        )  # fmt: skip
         self.data_hash = data_hash([p for p, _ in sel])
         self.explicit = cfg.net.kind == "explicit"
         if cfg.needs_idle_latent and cfg.generator is None:
@@ -118,7 +123,7 @@ class StudentTrainer:
         self.gen = torch.Generator().manual_seed(cfg.seed + 5)
         self.env = TrackingEnv(self.env_cfg, self.lib)
         self.collector = DaggerCollector(
-            self.env, self.teacher, self.student, self.latents, self.buffer, self.explicit,
+            self.env, self.teachers, self.student, self.latents, self.buffer, self.explicit,
             self._ddim_steps(), d.noise, cfg.seed, idle=self.idle,
         )  # fmt: skip
         self.iteration, self.normalized = 0, False

@@ -1,0 +1,101 @@
+"""The teachers whose actions label DAgger's states: ``--teacher`` alone, or with
+``family_teachers`` one teacher per group of motion families, each labelling the states of
+its families' clips. One student then learns what no single teacher here tracks: a teacher
+fine-tuned on the gait clips alone walks and marches but loses the other families, the
+general teacher keeps them but does not walk.
+
+Every teacher reads the observation the student's environment (the main teacher's) makes
+and its action means joint targets there, so the fields that define both must agree."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from policies.teacher import TeacherActorCritic
+from train.envs.clip_sampling import require_clips_of
+from train.teacher import checkpoint as ck
+
+# the environment fields that fix a teacher's observation and what its action means
+LABEL_FIELDS = ("residual", "action_scale", "action_clip", "proprio_history")
+
+
+class TeacherMismatch(ValueError):
+    """A family teacher that cannot label in the main teacher's environment."""
+
+
+def check_label_compatible(main_env: dict, env: dict | None, where: str) -> None:
+    """``TeacherMismatch`` naming the first field in which ``env`` differs from ``main_env``."""
+    if env is None:
+        raise TeacherMismatch(f"{where}: the teacher file records no environment")
+    for k in LABEL_FIELDS:
+        if main_env.get(k) != env.get(k):
+            raise TeacherMismatch(
+                f"{where}: env.{k} is {env.get(k)!r}, the main teacher's is "
+                f"{main_env.get(k)!r}; its actions would mean other joint targets"
+            )
+
+
+class LabelTeachers:
+    """``nets[which[clip]]`` labels the states of clip ``clip``; ``names`` for the log."""
+
+    def __init__(self, nets: list[TeacherActorCritic], which: np.ndarray, names: list[str]):
+        dims = {n.cfg.obs_dim for n in nets}
+        if len(dims) != 1:
+            raise TeacherMismatch(f"teachers read {sorted(dims)} observation values, not one")
+        self.nets, self.which, self.names = nets, np.asarray(which, np.int64), names
+
+    @classmethod
+    def single(cls, net: TeacherActorCritic, num_clips: int, name: str) -> LabelTeachers:
+        return cls([net], np.zeros(num_clips, np.int64), [name])
+
+    @classmethod
+    def load(
+        cls,
+        main: TeacherActorCritic,
+        main_env: dict,
+        main_name: str,
+        family_teachers: dict[str, str],
+        families: list[str],
+        where: str,
+    ) -> LabelTeachers:
+        """The main teacher for every clip but those of ``family_teachers``' families (each
+        must have clips in ``families``, one per clip), whose teacher files are loaded once."""
+        require_clips_of(family_teachers, families, where, " to label (family_teachers)")
+        paths = sorted(set(family_teachers.values()))
+        nets, names = [main], [main_name]
+        for p in paths:
+            net, env = ck.load_teacher(p)
+            check_label_compatible(main_env, env, str(p))
+            nets.append(net)
+            names.append(str(p))
+        index = {p: k + 1 for k, p in enumerate(paths)}
+        which = [index.get(family_teachers.get(f, ""), 0) for f in families]
+        return cls(nets, np.array(which, np.int64), names)
+
+    @property
+    def num_teachers(self) -> int:
+        return len(self.nets)
+
+    @torch.no_grad()
+    def action_mean(self, obs: np.ndarray, clip: np.ndarray) -> np.ndarray:
+        """(N, A) each env's action by the teacher of its clip."""
+        x = torch.as_tensor(obs)
+        if self.num_teachers == 1:
+            return self.nets[0].action_mean(x).double().numpy()
+        who = self.which[clip]
+        out = np.empty((len(obs), self.nets[0].cfg.action_dim))
+        for k, net in enumerate(self.nets):
+            ids = np.flatnonzero(who == k)
+            if len(ids):
+                out[ids] = net.action_mean(x[ids]).double().numpy()
+        return out
+
+
+def families_unseen_by_labellers(main: str, family_teachers: dict[str, str]) -> list[str]:
+    """The families whose labelling teacher was trained without them: the main teacher's
+    held-out families it still labels, and each family teacher's own among its families."""
+    own = {p: set(ck.teacher_excluded_families(p)) for p in {main, *family_teachers.values()}}
+    unseen = {f for f in own[main] if f not in family_teachers}
+    unseen |= {f for f, p in family_teachers.items() if f in own[p]}
+    return sorted(unseen)
