@@ -40,7 +40,7 @@ def test_each_env_gets_the_action_of_its_clips_teacher():
     for seed in (0, 1):
         torch.manual_seed(seed)
         nets.append(TeacherActorCritic(cfg).eval())
-    panel = LabelTeachers(nets, np.array([0, 1, 0]), ["main", "gait"])
+    panel = LabelTeachers(nets, np.array([0, 1, 0]))
     clip = np.array([1, 0, 2, 1, 1, 0])
     obs = np.random.default_rng(0).standard_normal((6, cfg.obs_dim)).astype(np.float32)
     got = panel.action_mean(obs, clip)

@@ -96,9 +96,8 @@ class StudentTrainer:
         self.lib = MotionLibrary.from_motions(self.motions)
         self._check_draw_weights()
         self.teachers = LabelTeachers.load(
-            self.teacher, teacher_env, str(cfg.teacher), cfg.family_teachers, self.lib.families,
-            cfg.data,
-        )  # fmt: skip
+            self.teacher, teacher_env, cfg.family_teachers, self.lib.families, cfg.data
+        )
         self.data_hash = data_hash([p for p, _ in sel])
         self.explicit = cfg.net.kind == "explicit"
         if cfg.needs_idle_latent and cfg.generator is None:

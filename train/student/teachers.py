@@ -1,8 +1,8 @@
 """The teachers whose actions label DAgger's states: ``--teacher`` alone, or with
 ``family_teachers`` one teacher per group of motion families, each labelling the states of
-its families' clips. One student then learns what no single teacher here tracks: a teacher
-fine-tuned on the gait clips alone walks and marches but loses the other families, the
-general teacher keeps them but does not walk.
+its families' clips: one student distilled from specialists, e.g. a teacher fine-tuned on
+the gait clips alone (it marches, and loses the other families) for the gait families and
+the general teacher (it keeps them, and does not march) for the rest.
 
 Every teacher reads the observation the student's environment (the main teacher's) makes
 and its action means joint targets there, so the fields that define both must agree."""
@@ -37,41 +37,36 @@ def check_label_compatible(main_env: dict, env: dict | None, where: str) -> None
 
 
 class LabelTeachers:
-    """``nets[which[clip]]`` labels the states of clip ``clip``; ``names`` for the log."""
+    """``nets[which[clip]]`` labels the states of clip ``clip``."""
 
-    def __init__(self, nets: list[TeacherActorCritic], which: np.ndarray, names: list[str]):
+    def __init__(self, nets: list[TeacherActorCritic], which: np.ndarray):
         dims = {n.cfg.obs_dim for n in nets}
         if len(dims) != 1:
             raise TeacherMismatch(f"teachers read {sorted(dims)} observation values, not one")
-        self.nets, self.which, self.names = nets, np.asarray(which, np.int64), names
-
-    @classmethod
-    def single(cls, net: TeacherActorCritic, num_clips: int, name: str) -> LabelTeachers:
-        return cls([net], np.zeros(num_clips, np.int64), [name])
+        self.nets, self.which = nets, np.asarray(which, np.int64)
 
     @classmethod
     def load(
         cls,
         main: TeacherActorCritic,
         main_env: dict,
-        main_name: str,
         family_teachers: dict[str, str],
         families: list[str],
         where: str,
     ) -> LabelTeachers:
-        """The main teacher for every clip but those of ``family_teachers``' families (each
-        must have clips in ``families``, one per clip), whose teacher files are loaded once."""
+        """``main`` for every clip but those of ``family_teachers``' families, which their
+        teacher files label (each loaded once). ``families``: each clip's family; every
+        family named must be among them."""
         require_clips_of(family_teachers, families, where, " to label (family_teachers)")
         paths = sorted(set(family_teachers.values()))
-        nets, names = [main], [main_name]
+        nets = [main]
         for p in paths:
             net, env = ck.load_teacher(p)
             check_label_compatible(main_env, env, str(p))
             nets.append(net)
-            names.append(str(p))
         index = {p: k + 1 for k, p in enumerate(paths)}
         which = [index.get(family_teachers.get(f, ""), 0) for f in families]
-        return cls(nets, np.array(which, np.int64), names)
+        return cls(nets, np.array(which, np.int64))
 
     @property
     def num_teachers(self) -> int:
