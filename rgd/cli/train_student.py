@@ -52,12 +52,12 @@ def family_teacher_fields(items: list[str] | None) -> dict:
     out: dict[str, str] = {}
     for item in items:
         fams, sep, path = item.partition("=")
-        if not sep or not fams.strip() or not path.strip():
+        path = path.strip()
+        if not sep or not fams.strip() or not path:
             fail(f"--family-teacher {item!r}: give FAMILY[,FAMILY...]=TEACHER_FILE")
         for f in parse_families(fams):
-            if f in out and out[f] != path.strip():
-                fail(f"--family-teacher: {f} is given two teachers ({out[f]}, {path.strip()})")
-            out[f] = path.strip()
+            if out.setdefault(f, path) != path:
+                fail(f"--family-teacher: {f} is given two teachers ({out[f]}, {path})")
     return {"family_teachers": out}
 
 

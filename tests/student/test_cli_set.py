@@ -25,10 +25,15 @@ def test_a_bad_set_is_refused(tmp_path, item, capsys):
     assert "invalid student options" in capsys.readouterr().err
 
 
-def test_set_on_a_resumed_run_is_refused(tmp_path, capsys):
-    cfg = _config("quick", tmp_path / "s", False, {"teacher": "t", "data": "d"})
+def _saved_run(tmp_path, **fields):
+    cfg = _config("quick", tmp_path / "s", False, {"teacher": "t", "data": "d", **fields})
     (tmp_path / "s").mkdir()
     (tmp_path / "s" / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
+    return cfg
+
+
+def test_set_on_a_resumed_run_is_refused(tmp_path, capsys):
+    _saved_run(tmp_path)
     with pytest.raises(typer.Exit):
         _config("quick", tmp_path / "s", True, {}, ["num_envs=4"])
     assert "keeps its config" in capsys.readouterr().err
@@ -40,13 +45,6 @@ def test_a_resumed_copy_writes_to_itself_not_the_original(tmp_path):
     copy.mkdir()
     (copy / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
     assert _config("quick", copy, True, {}).out == str(copy)
-
-
-def _saved_run(tmp_path, **fields):
-    cfg = _config("quick", tmp_path / "s", False, {"teacher": "t", "data": "d", **fields})
-    (tmp_path / "s").mkdir()
-    (tmp_path / "s" / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
-    return cfg
 
 
 @pytest.mark.parametrize(

@@ -87,7 +87,7 @@ class StudentTrainer:
         self.run_dir = Path(cfg.out)
         self.ckpt_dir = self.run_dir / "checkpoints"
         torch.set_num_threads(cfg.torch_threads)
-        self.teacher, teacher_env = ck.load_teacher(cfg.teacher)
+        teacher, teacher_env = ck.load_teacher(cfg.teacher)
         if teacher_env is None:
             raise FileNotFoundError(f"{cfg.teacher}: the teacher file records no environment")
         self.env_cfg = student_env_config(teacher_env, cfg)
@@ -96,7 +96,7 @@ class StudentTrainer:
         self.lib = MotionLibrary.from_motions(self.motions)
         self._check_draw_weights()
         self.teachers = LabelTeachers.load(
-            self.teacher, teacher_env, cfg.family_teachers, self.lib.families, cfg.data
+            teacher, teacher_env, cfg.family_teachers, self.lib.families, cfg.data
         )
         self.data_hash = data_hash([p for p, _ in sel])
         self.explicit = cfg.net.kind == "explicit"

@@ -65,7 +65,7 @@ class LabelTeachers:
             check_label_compatible(main_env, env, str(p))
             nets.append(net)
         index = {p: k + 1 for k, p in enumerate(paths)}
-        which = [index.get(family_teachers.get(f, ""), 0) for f in families]
+        which = [index[family_teachers[f]] if f in family_teachers else 0 for f in families]
         return cls(nets, np.array(which, np.int64))
 
     @property
