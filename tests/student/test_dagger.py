@@ -10,6 +10,7 @@ import torch
 
 from tests.student.conftest import quick_student_config
 from train.student.runner import TrainingStopped, run_train_student
+from train.teacher import checkpoint as ck
 
 
 def _rows(run) -> list[dict]:
@@ -72,7 +73,7 @@ def test_resume_continues_exactly(student_data, autoencoder_run, teacher_file, t
 
 
 def test_nan_stops_with_step_and_env_keeping_last_checkpoint(
-    student_data, autoencoder_run, teacher_file, tmp_path
+    student_data, autoencoder_run, teacher_file, tmp_path, monkeypatch
 ):
     cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "run",
                                iterations=2, save_every=2, export=False)  # fmt: skip
@@ -80,12 +81,16 @@ def test_nan_stops_with_step_and_env_keeping_last_checkpoint(
     ckpt = tmp_path / "run" / "checkpoints"
     good = sorted(ckpt.glob("ckpt_*.pt"))
     final = (tmp_path / "run" / "student.pt").stat().st_mtime_ns
-    blob = torch.load(teacher_file, weights_only=False)
-    k = next(k for k in blob["state_dict"] if k.endswith("weight"))
-    blob["state_dict"][k] = torch.full_like(blob["state_dict"][k], float("nan"))
-    bad_teacher = tmp_path / "nan_teacher.pt"
-    torch.save(blob, bad_teacher)
-    more = cfg.model_copy(update={"iterations": 4, "teacher": str(bad_teacher)})
+    load = ck.load_teacher
+
+    def nan_teacher(path):  # the same file (a resume checks it), a NaN weight once loaded
+        net, env = load(path)
+        w = next(p for n, p in net.named_parameters() if n.endswith("weight"))
+        w.data.fill_(float("nan"))
+        return net, env
+
+    monkeypatch.setattr(ck, "load_teacher", nan_teacher)
+    more = cfg.model_copy(update={"iterations": 4})
     with pytest.raises(TrainingStopped) as e:
         run_train_student(more, resume=True)
     msg = str(e.value)

@@ -10,11 +10,12 @@ import torch
 
 from sim.g1_motion import MotionFileError
 from tests.student.conftest import quick_student_config
-from train.student.runner import StudentTrainer
+from train.student.runner import StudentTrainer, run_train_student
 from train.student.teachers import (
     LabelTeachers,
     TeacherMismatch,
     families_unseen_by_labellers,
+    teacher_files_sha256,
 )
 
 
@@ -96,6 +97,31 @@ def test_a_teacher_that_cannot_label_is_refused_before_anything_is_written(
     with pytest.raises(error, match=match):
         StudentTrainer(cfg)
     assert not (tmp_path / "run").exists()
+
+
+def test_a_resume_refuses_a_teacher_file_that_changed(
+    student_data, autoencoder_run, teacher_file, tmp_path
+):
+    gait = _other_teacher(teacher_file, tmp_path / "squat_teacher.pt")
+    cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "run",
+                               family_teachers={"squat": str(gait)}, iterations=2,
+                               save_every=2, export=False)  # fmt: skip
+    run_train_student(cfg)
+    began = teacher_files_sha256(str(teacher_file), {"squat": str(gait)})
+    blob = torch.load(tmp_path / "run" / "student.pt", weights_only=False)
+    assert blob["teacher_sha256"] == began
+    ckpts = sorted((tmp_path / "run" / "checkpoints").iterdir())
+    more = cfg.model_copy(update={"iterations": 4})
+    _other_teacher(teacher_file, gait, seed=2)  # the same path, other weights
+    changed = rf"squat_teacher\.pt: changed since .*{began[str(gait)]} then"
+    with pytest.raises(TeacherMismatch, match=changed):
+        run_train_student(more, resume=True)
+    _other_teacher(teacher_file, gait, seed=1)  # back as it was: the run goes on
+    other_main = _other_teacher(teacher_file, tmp_path / "main2.pt", seed=3)
+    with pytest.raises(TeacherMismatch, match=r"teacher\.pt: labelled .* no longer one of its"):
+        run_train_student(more.model_copy(update={"teacher": str(other_main)}), resume=True)
+    assert sorted((tmp_path / "run" / "checkpoints").iterdir()) == ckpts
+    assert run_train_student(more, resume=True)["iteration"] == 4
 
 
 def test_held_out_record_follows_the_labelling_teacher(teacher_file, tmp_path):

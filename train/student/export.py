@@ -102,6 +102,7 @@ def export_student(
     training = {
         "student": tc, "iteration": blob["iteration"], "teacher": tc["teacher"],
         "latent_sources": blob.get("latent_sources"), "autoencoder_run": tc.get("autoencoder"),
+        "teacher_sha256": blob.get("teacher_sha256"),
     }  # fmt: skip
     labellers = tc["teacher"], tc.get("family_teachers", {})
     held = {"student": list(tc.get("exclude_families", [])),

@@ -42,7 +42,11 @@ from train.student.latents import (
     generator_sha256,
     load_generator_runner,
 )
-from train.student.teachers import LabelTeachers
+from train.student.teachers import (
+    LabelTeachers,
+    check_teachers_unchanged,
+    teacher_files_sha256,
+)
 from train.teacher import checkpoint as ck
 from train.teacher.runner import TrainingStopped, _Stop
 
@@ -98,6 +102,7 @@ class StudentTrainer:
         self.teachers = LabelTeachers.load(
             teacher, teacher_env, cfg.family_teachers, self.lib.families, cfg.data
         )
+        self.teacher_sha256 = teacher_files_sha256(cfg.teacher, cfg.family_teachers)
         self.data_hash = data_hash([p for p, _ in sel])
         self.explicit = cfg.net.kind == "explicit"
         if cfg.needs_idle_latent and cfg.generator is None:
@@ -250,6 +255,7 @@ class StudentTrainer:
             "collector_rng": c.rng.bit_generator.state, "rng": self.rng.bit_generator.state,
             "gen": self.gen.get_state(), "torch_rng": torch.get_rng_state(),
             "config": self.cfg.model_dump(mode="json"), "layout": layout_manifest(),
+            "teacher_sha256": self.teacher_sha256,
         }  # fmt: skip
         self.ckpt_dir.mkdir(parents=True, exist_ok=True)
         self.last_ckpt = ck.save_shared(
@@ -259,6 +265,8 @@ class StudentTrainer:
     def _load(self) -> None:
         info = ck.latest(self.ckpt_dir)
         st = torch.load(ck.shared_path(self.ckpt_dir, int(info["iteration"])), weights_only=False)
+        if "teacher_sha256" in st:  # checkpoints written before it was recorded: unchecked
+            check_teachers_unchanged(st["teacher_sha256"], self.teacher_sha256, str(self.run_dir))
         self.iteration, self.normalized = st["iteration"], st["normalized"]
         self.student.load_state_dict(st["student"])
         self.opt.load_state_dict(st["opt"])
@@ -288,7 +296,7 @@ class StudentTrainer:
              "iteration": self.iteration, "layout": layout_manifest(),
              "train_config": self.cfg.model_dump(mode="json"), "data_hash": self.data_hash,
              "latent_sources": list(self.latents.sources) if self.latents else ["reference"],
-             "generator_sha256": self.generator_sha256},
+             "generator_sha256": self.generator_sha256, "teacher_sha256": self.teacher_sha256},
             p,
         )  # fmt: skip
         return p

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from policies.manifest import sha256_file
 from policies.teacher import TeacherActorCritic
 from train.envs.clip_sampling import require_clips_of
 from train.teacher import checkpoint as ck
@@ -85,6 +86,27 @@ class LabelTeachers:
             if len(ids):
                 out[ids] = net.action_mean(x[ids]).double().numpy()
         return out
+
+
+def teacher_files_sha256(main: str, family_teachers: dict[str, str]) -> dict[str, str]:
+    """Each labelling teacher file's sha256, by path: what a resumed run must still read."""
+    return {p: sha256_file(p) for p in sorted({main, *family_teachers.values()})}
+
+
+def check_teachers_unchanged(recorded: dict[str, str], now: dict[str, str], run: str) -> None:
+    """``TeacherMismatch`` naming the first teacher file that is not the one ``run`` began
+    with: DAgger's later labels would come from another policy than its earlier ones."""
+    for p in sorted(set(recorded) | set(now)):
+        was, is_ = recorded.get(p), now.get(p)
+        if was == is_:
+            continue
+        if was is None:
+            why = f"was not a teacher of {run} when it began"
+        elif is_ is None:
+            why = f"labelled {run} until now (sha256 {was}) and is no longer one of its teachers"
+        else:
+            why = f"changed since {run} began (sha256 {was} then, {is_} now)"
+        raise TeacherMismatch(f"{p}: {why}; resume with the same teacher files, or train a new run")
 
 
 def families_unseen_by_labellers(main: str, family_teachers: dict[str, str]) -> list[str]:
