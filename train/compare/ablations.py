@@ -28,6 +28,7 @@ import numpy as np
 from train.compare.common import (
     commit,
     finish_report,
+    fmt,
     machine,
     md_table,
     quick_artifact,
@@ -35,6 +36,7 @@ from train.compare.common import (
 )
 from train.compare.config import EvalAblationsConfig
 from train.compare.head import head_comparison, head_markdown
+from train.compare.seeds import family_shares, kind_difference, merged_clips, over_seeds
 
 ABLATION_FAMILIES = ("squat", "wave_right", "spin")  # quick data: spin is a held-out family
 HEAD_NOT_RUN = "not run: compute (two generator trainings; pass --head)"
@@ -218,15 +220,51 @@ def _heldout(art, data: str, cfg: EvalAblationsConfig, fams: tuple[str, ...] | N
     return _track(art, data, cfg, split=cfg.heldout_split, families=fams)
 
 
+def _student_seed(art, path: str, kind: str, data: str, cfg: EvalAblationsConfig,
+                  heldout_fams, echo) -> dict:  # fmt: skip
+    """One artifact (one training seed) of ``kind``: tracking, and its seen/held-out split."""
+    st = art.manifest.training_config.get("student")
+    seed = st.get("seed") if isinstance(st, dict) else None  # None: not trained by rgd
+    echo(f"student {kind} ({path}, training seed {seed}): tracking in-process ...")
+    r = _track(art, data, cfg)
+    row = {key: r.get(key) for key in ("clips", "success", "e_mpjpe", "e_mpkpe")}
+    row.update(artifact=path, training_seed=seed, per_clip=r["per_clip"])
+    h = _heldout(art, data, cfg, heldout_fams, echo)
+    g = split_families(r, cfg.heldout_families, h)
+    g["saw_heldout"] = parts_that_saw(art.manifest, cfg.heldout_families)
+    if h is not None:
+        g["heldout_per_clip"] = h["per_clip"]
+    return {"student": row, "generalization": g}
+
+
+def _kind_result(runs: list[dict]) -> tuple[dict, dict]:
+    """The student and generalization entries of one kind: one seed's as they are; over
+    several, the means (and spreads) over seeds with each seed's result kept beside."""
+    rows = [r["student"] for r in runs]
+    gens = [r["generalization"] for r in runs]
+    if len(runs) == 1:
+        return rows[0], gens[0]
+    student = {**over_seeds(rows), "artifact": [r["artifact"] for r in rows], "per_seed": rows,
+               "per_clip": merged_clips([r["per_clip"] for r in rows]),
+               "families": family_shares([r["per_clip"] for r in rows])}  # fmt: skip
+    gen = {part: over_seeds([g[part] for g in gens]) for part in ("seen", "heldout")}
+    for part in gen:
+        gen[part]["families"] = gens[0][part]["families"]
+    gen["saw_heldout"] = sorted({p for g in gens for p in g["saw_heldout"]},
+                                key=TRAINED_PARTS.index)  # fmt: skip
+    gen["per_seed"] = gens
+    return student, gen
+
+
 def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
     import torch
 
     from policies.artifact import load_artifact
 
     torch.set_num_threads(1)
-    arts = {"diffusion": cfg.diffusion_artifacts, "mlp": cfg.mlp_artifacts}
+    arts = {"diffusion": list(cfg.diffusion_artifacts), "mlp": list(cfg.mlp_artifacts)}
     data = cfg.data
-    if not cfg.quick and (data is None or None in arts.values()):
+    if not cfg.quick and (data is None or not all(arts.values())):
         raise FileNotFoundError(
             "pass --data, --diffusion-artifacts and --mlp-artifacts (or --quick)"
         )
@@ -234,26 +272,25 @@ def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
         echo("quick: building a tiny data folder ...")
         data = quick_data(work / "data", ABLATION_FAMILIES)
     for kind in arts:
-        if arts[kind] is None:
+        if not arts[kind]:
             echo(f"quick: an untrained {kind} artifact in {work / f'artifact_{kind}'} ...")
-            arts[kind] = quick_artifact(work / f"artifact_{kind}", kind, cfg.seed)
-    loaded = {k: load_artifact(v) for k, v in arts.items()}
-    for k, a in loaded.items():
-        if a.manifest.student.kind != k:
-            raise ValueError(f"{arts[k]}: its student is {a.manifest.student.kind!r}, not {k!r}")
+            arts[kind] = [quick_artifact(work / f"artifact_{kind}", kind, cfg.seed)]
+    loaded = {k: [load_artifact(p) for p in v] for k, v in arts.items()}
+    for k, group in loaded.items():
+        for path, a in zip(arts[k], group, strict=True):
+            if a.manifest.student.kind != k:
+                raise ValueError(f"{path}: its student is {a.manifest.student.kind!r}, not {k!r}")
     res: dict = {"student": {}, "generalization": {}}
     heldout_fams = heldout_present(data, cfg)
-    for k, a in loaded.items():
-        echo(f"student {k}: tracking in-process ...")
-        r = _track(a, data, cfg)
-        res["student"][k] = {key: r.get(key) for key in ("clips", "success", "e_mpjpe", "e_mpkpe")}
-        res["student"][k]["artifact"] = arts[k]
-        res["student"][k]["per_clip"] = r["per_clip"]
-        h = _heldout(a, data, cfg, heldout_fams, echo)
-        res["generalization"][k] = split_families(r, cfg.heldout_families, h)
-        res["generalization"][k]["saw_heldout"] = parts_that_saw(a.manifest, cfg.heldout_families)
-        if h is not None:
-            res["generalization"][k]["heldout_per_clip"] = h["per_clip"]
+    for k, group in loaded.items():
+        each = [_student_seed(a, p, k, data, cfg, heldout_fams, echo)
+                for p, a in zip(arts[k], group, strict=True)]  # fmt: skip
+        res["student"][k], res["generalization"][k] = _kind_result(each)
+    if all(len(v) > 1 for v in arts.values()):
+        res["student_difference"] = kind_difference(
+            {k: v["per_seed"] for k, v in res["student"].items()}, "diffusion", "mlp"
+        )
+    loaded = {k: v[0] for k, v in loaded.items()}  # the DDIM curve: the first diffusion one
     res["ddim"] = ddim_curve(loaded["diffusion"], data, cfg, echo)
     if cfg.plot:
         res["plot"] = str(plot_ddim(res["ddim"], cfg.plot, loaded["diffusion"].manifest.name))
@@ -281,13 +318,48 @@ def _heldout_where(res: dict) -> str:
     return f" (seen: split {cfg['split']}; held out: every clip of theirs in split {hs})"
 
 
+def _seed_label(r: dict) -> str:
+    s = r["training_seed"]
+    return f"training seed {s}" if s is not None else r["artifact"]
+
+
+def _pm(v: dict, key: str) -> str:
+    """``mean ± std`` over seeds."""
+    return f"{fmt(v[key])} ± {fmt(v[key + '_std'])}"
+
+
+def student_markdown(res: dict, names: dict[str, str]) -> str:
+    """One row per student; with several seeds per kind, a row per seed, the mean ± std
+    over seeds, the difference with its permutation p, and each family's share tracked."""
+    head = ["Student", "Clips", "Succ. ↑", "E_mpjpe [rad] ↓", "E_mpkpe [m] ↓"]
+    rows = []
+    for k, v in res["student"].items():
+        if "per_seed" not in v:
+            rows.append([names[k], v["clips"], v["success"], v["e_mpjpe"], v["e_mpkpe"]])
+            continue
+        rows += [[f"{names[k]}, {_seed_label(r)}", r["clips"], r["success"], r["e_mpjpe"],
+                  r["e_mpkpe"]] for r in v["per_seed"]]  # fmt: skip
+        rows.append([f"**{names[k]}, mean ± std over {v['seeds']} seeds**", v["clips"],
+                     _pm(v, "success"), _pm(v, "e_mpjpe"), _pm(v, "e_mpkpe")])  # fmt: skip
+    out = [md_table(head, rows)]
+    d = res.get("student_difference")
+    if d:
+        out.append(
+            f"Diffusion − MLP over seeds: success {d['success']:+.3f} (permutation p = "
+            f"{fmt(d['success_p'])}), E_mpjpe {d['e_mpjpe']:+.4f} rad (p = {fmt(d['e_mpjpe_p'])}"
+            f"), E_mpkpe {d['e_mpkpe']:+.4f} m (p = {fmt(d['e_mpkpe_p'])})"
+        )
+    fams = {k: v["families"] for k, v in res["student"].items() if "per_seed" in v}
+    if len(fams) == len(res["student"]):
+        order = sorted(set().union(*fams.values()))
+        out.append(md_table(["Family (share of seeds × clips tracked)", *(names[k] for k in fams)],
+                            [[f, *(fams[k].get(f) for k in fams)] for f in order]))  # fmt: skip
+    return "\n\n".join(out)
+
+
 def markdown(res: dict) -> str:
     names = {"diffusion": "Diffusion student", "mlp": "MLP student"}
-    parts = ["**Student (Table 4, left)**", md_table(
-        ["Student", "Clips", "Succ. ↑", "E_mpjpe [rad] ↓", "E_mpkpe [m] ↓"],
-        [[names[k], v["clips"], v["success"], v["e_mpjpe"], v["e_mpkpe"]]
-         for k, v in res["student"].items()],
-    )]  # fmt: skip
+    parts = ["**Student (Table 4, left)**", student_markdown(res, names)]
     gen_rows = []
     for k, g in res["generalization"].items():
         s, h = g["seen"], g["heldout"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from rgd.config import RgdConfig, register_preset
 from rgd.protocol import DEFAULT_LCM_URL
@@ -48,12 +48,28 @@ class EvalPipelineConfig(RgdConfig):
 class EvalAblationsConfig(RgdConfig):
     """The ablations: student kind, held-out families, DDIM steps, CAS, experts."""
 
-    diffusion_artifacts: str | None = Field(
-        None, description="Artifact with the diffusion student (quick: made here)."
+    diffusion_artifacts: tuple[str, ...] = Field(
+        (),
+        description="Artifacts with the diffusion student, one per training seed "
+        "(comma-separated; several give means over seeds and a permutation test; quick: "
+        "one made here).",
     )
-    mlp_artifacts: str | None = Field(
-        None, description="Artifact with the MLP student, same generator (quick: made here)."
+    mlp_artifacts: tuple[str, ...] = Field(
+        (),
+        description="Artifacts with the MLP student, same generator, one per training seed "
+        "(comma-separated; quick: one made here).",
     )
+
+    @field_validator("diffusion_artifacts", "mlp_artifacts", mode="before")
+    @classmethod
+    def _comma_separated(cls, v):
+        """One path or a comma-separated list (as the CLI and older saved configs give it)."""
+        if v is None:
+            return ()
+        if isinstance(v, str):
+            return tuple(p.strip() for p in v.split(",") if p.strip())
+        return v
+
     data: str | None = Field(None, description="Data folder (quick: a tiny one made here).")
     split: str = Field("test", description="Split the students are evaluated on.")
     clips: int | None = Field(None, ge=1, description="Evaluate at most this many clips.")
