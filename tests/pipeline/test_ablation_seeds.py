@@ -54,6 +54,8 @@ def test_over_seeds_merged_clips_and_family_shares_by_hand():
     assert [r["success"] for r in m] == [0.5, 0.0]
     assert m[0]["tracked"] == pytest.approx(0.75) and m[1]["e_mpjpe"] == pytest.approx(0.3)
     assert family_shares([s0, s1]) == {"walk": 0.5, "wave": 0.0}
+    with pytest.raises(ValueError, match="other clips"):
+        merged_clips([s0, s1[::-1]])
     d = kind_difference({"x": rows, "y": rows[::-1]}, "x", "y")
     assert d["success"] == pytest.approx(0.0) and d["success_p"] == pytest.approx(1.0)
 

@@ -262,6 +262,7 @@ def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
     from policies.artifact import load_artifact
 
     torch.set_num_threads(1)
+    code = commit()  # before the plot, which may land in the repository
     arts = {"diffusion": list(cfg.diffusion_artifacts), "mlp": list(cfg.mlp_artifacts)}
     data = cfg.data
     if not cfg.quick and (data is None or not all(arts.values())):
@@ -306,7 +307,7 @@ def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
     res["experts"] = {str(n): teacher(True, n) for n in cfg.experts}
     res["head"] = head_comparison(cfg, work, echo) if cfg.head else {"not_run": HEAD_NOT_RUN}
     res.update(data=data, heldout_families=list(cfg.heldout_families), machine=machine(),
-               commit=commit(), config=cfg.model_dump(mode="json"))  # fmt: skip
+               commit=code, config=cfg.model_dump(mode="json"))  # fmt: skip
     return finish_report(res, cfg, t_start, markdown)
 
 

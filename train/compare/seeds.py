@@ -37,6 +37,8 @@ def merged_clips(per_seed: list[list[dict]]) -> list[dict]:
     and the mean errors."""
     out = []
     for rows in zip(*per_seed, strict=True):
+        if len({r["name"] for r in rows}) != 1:
+            raise ValueError(f"the seeds tracked other clips: {sorted({r['name'] for r in rows})}")
         out.append({
             "name": rows[0]["name"], "family": rows[0]["family"],
             "success": float(np.mean([bool(r["success"]) for r in rows])),
@@ -48,8 +50,9 @@ def merged_clips(per_seed: list[list[dict]]) -> list[dict]:
 
 
 def permutation_p(a: list[float], b: list[float]) -> float | None:
-    """Two-sided p of mean(a) - mean(b) under exchangeable seed labels (exact for the
-    group sizes here); None when either group has fewer than two seeds."""
+    """Two-sided p of mean(a) - mean(b) under exchangeable seed labels: exact up to
+    100 000 splits (up to 9 seeds a kind), else that many random ones at a fixed seed; None
+    when either group has fewer than two seeds."""
     if len(a) < 2 or len(b) < 2:
         return None
     from scipy.stats import permutation_test
@@ -59,7 +62,7 @@ def permutation_p(a: list[float], b: list[float]) -> float | None:
 
     res = permutation_test((np.asarray(a, float), np.asarray(b, float)), diff,
                            permutation_type="independent", alternative="two-sided",
-                           n_resamples=100_000, vectorized=True)  # fmt: skip
+                           n_resamples=100_000, vectorized=True, rng=0)  # fmt: skip
     return float(res.pvalue)
 
 
