@@ -36,7 +36,13 @@ from train.compare.common import (
 )
 from train.compare.config import EvalAblationsConfig
 from train.compare.head import head_comparison, head_markdown
-from train.compare.seeds import family_shares, kind_difference, merged_clips, over_seeds
+from train.compare.seeds import (
+    family_shares,
+    kind_difference,
+    mean_over,
+    merged_clips,
+    over_seeds,
+)
 
 ABLATION_FAMILIES = ("squat", "wave_right", "spin")  # quick data: spin is a held-out family
 HEAD_NOT_RUN = "not run: compute (two generator trainings; pass --head)"
@@ -67,11 +73,6 @@ def _track(
     return aggregate(clips, lib.families)
 
 
-def _mean(rows: list[dict], key: str):
-    v = [r[key] for r in rows if r.get(key) is not None]
-    return float(np.mean(v)) if v else None
-
-
 def split_families(res: dict, heldout: tuple[str, ...], heldout_res: dict | None = None) -> dict:
     """Success and errors over the seen and the held-out families' clips (those of
     ``heldout_res`` where the held-out families were tracked on a split of their own)."""
@@ -83,8 +84,8 @@ def split_families(res: dict, heldout: tuple[str, ...], heldout_res: dict | None
             "clips": len(rows),
             "families": sorted({r["family"] for r in rows}),
             "success": (sum(bool(r["success"]) for r in rows) / len(rows)) if rows else None,
-            "e_mpjpe": _mean(rows, "e_mpjpe"),
-            "e_mpkpe": _mean(rows, "e_mpkpe"),
+            "e_mpjpe": mean_over(rows, "e_mpjpe"),
+            "e_mpkpe": mean_over(rows, "e_mpkpe"),
         }
     return out
 
@@ -291,10 +292,10 @@ def _run(cfg: EvalAblationsConfig, work: Path, echo, t_start: float) -> dict:
         res["student_difference"] = kind_difference(
             {k: v["per_seed"] for k, v in res["student"].items()}, "diffusion", "mlp"
         )
-    loaded = {k: v[0] for k, v in loaded.items()}  # the DDIM curve: the first diffusion one
-    res["ddim"] = ddim_curve(loaded["diffusion"], data, cfg, echo)
+    curve_art = loaded["diffusion"][0]  # the DDIM curve: the first diffusion artifact
+    res["ddim"] = ddim_curve(curve_art, data, cfg, echo)
     if cfg.plot:
-        res["plot"] = str(plot_ddim(res["ddim"], cfg.plot, loaded["diffusion"].manifest.name))
+        res["plot"] = str(plot_ddim(res["ddim"], cfg.plot, curve_art.manifest.name))
     runs: dict[tuple[bool, int], dict] = {}
 
     def teacher(cas: bool, n: int) -> dict:

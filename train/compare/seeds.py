@@ -13,13 +13,14 @@ import numpy as np
 METRICS = ("success", "e_mpjpe", "e_mpkpe")
 
 
-def _mean(v: list) -> float | None:
-    v = [x for x in v if x is not None]
+def mean_over(rows: list[dict], key: str) -> float | None:
+    """The mean of ``key`` over the rows that have it (None: none has)."""
+    v = [r[key] for r in rows if r.get(key) is not None]
     return float(np.mean(v)) if v else None
 
 
-def _std(v: list) -> float | None:
-    v = [x for x in v if x is not None]
+def _std_over(rows: list[dict], key: str) -> float | None:
+    v = [r[key] for r in rows if r.get(key) is not None]
     return float(np.std(v, ddof=1)) if len(v) > 1 else None
 
 
@@ -27,8 +28,8 @@ def over_seeds(rows: list[dict]) -> dict:
     """The mean and the sample std over ``rows`` (one result per seed) of each metric."""
     out: dict = {"clips": rows[0].get("clips"), "seeds": len(rows)}
     for k in METRICS:
-        out[k] = _mean([r.get(k) for r in rows])
-        out[f"{k}_std"] = _std([r.get(k) for r in rows])
+        out[k] = mean_over(rows, k)
+        out[f"{k}_std"] = _std_over(rows, k)
     return out
 
 
@@ -42,9 +43,9 @@ def merged_clips(per_seed: list[list[dict]]) -> list[dict]:
         out.append({
             "name": rows[0]["name"], "family": rows[0]["family"],
             "success": float(np.mean([bool(r["success"]) for r in rows])),
-            "tracked": _mean([r.get("tracked") for r in rows]),
-            "e_mpjpe": _mean([r.get("e_mpjpe") for r in rows]),
-            "e_mpkpe": _mean([r.get("e_mpkpe") for r in rows]),
+            "tracked": mean_over(rows, "tracked"),
+            "e_mpjpe": mean_over(rows, "e_mpjpe"),
+            "e_mpkpe": mean_over(rows, "e_mpkpe"),
         })  # fmt: skip
     return out
 
