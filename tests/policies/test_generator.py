@@ -203,7 +203,8 @@ def test_word_dropout_acts_in_training_only():
 
     def loss(gen):
         g = torch.Generator().manual_seed(1)
-        return float(gen.training_loss(x, lengths, pooled, ctx, mask, g)["diffusion"])
+        with torch.no_grad():
+            return float(gen.training_loss(x, lengths, pooled, ctx, mask, g)["diffusion"])
 
     assert loss(dropping) == loss(plain)  # both in eval mode
     dropping.train(), plain.train()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+import train.student.runner as student_runner
 from sim.g1_motion import MotionFileError
 from tests.student.conftest import quick_student_config
 from train.student.runner import StudentTrainer, run_train_student
@@ -100,7 +101,7 @@ def test_a_teacher_that_cannot_label_is_refused_before_anything_is_written(
 
 
 def test_a_resume_refuses_a_teacher_file_that_changed(
-    student_data, autoencoder_run, teacher_file, tmp_path
+    student_data, autoencoder_run, teacher_file, tmp_path, monkeypatch
 ):
     gait = _other_teacher(teacher_file, tmp_path / "squat_teacher.pt")
     cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "run",
@@ -114,12 +115,18 @@ def test_a_resume_refuses_a_teacher_file_that_changed(
     more = cfg.model_copy(update={"iterations": 4})
     _other_teacher(teacher_file, gait, seed=2)  # the same path, other weights
     changed = rf"squat_teacher\.pt: changed since .*{began[str(gait)]} then"
-    with pytest.raises(TeacherMismatch, match=changed):
-        run_train_student(more, resume=True)
-    _other_teacher(teacher_file, gait, seed=1)  # back as it was: the run goes on
-    other_main = _other_teacher(teacher_file, tmp_path / "main2.pt", seed=3)
-    with pytest.raises(TeacherMismatch, match=r"teacher\.pt: labelled .* no longer one of its"):
-        run_train_student(more.model_copy(update={"teacher": str(other_main)}), resume=True)
+
+    def no_env(*a, **kw):
+        raise AssertionError("the refusal comes before the environments start")
+
+    with monkeypatch.context() as mp:
+        mp.setattr(student_runner, "TrackingEnv", no_env)
+        with pytest.raises(TeacherMismatch, match=changed):
+            run_train_student(more, resume=True)
+        _other_teacher(teacher_file, gait, seed=1)  # back as it was: the run goes on
+        other_main = _other_teacher(teacher_file, tmp_path / "main2.pt", seed=3)
+        with pytest.raises(TeacherMismatch, match=r"teacher\.pt: labelled .* no longer one of its"):
+            run_train_student(more.model_copy(update={"teacher": str(other_main)}), resume=True)
     assert sorted((tmp_path / "run" / "checkpoints").iterdir()) == ckpts
     assert run_train_student(more, resume=True)["iteration"] == 4
 

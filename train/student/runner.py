@@ -103,6 +103,7 @@ class StudentTrainer:
             teacher, teacher_env, cfg.family_teachers, self.lib.families, cfg.data
         )
         self.teacher_sha256 = teacher_files_sha256(cfg.teacher, cfg.family_teachers)
+        resumed = self._resume_state() if resume else None  # refused before the slow start-up
         self.data_hash = data_hash([p for p, _ in sel])
         self.explicit = cfg.net.kind == "explicit"
         if cfg.needs_idle_latent and cfg.generator is None:
@@ -133,10 +134,8 @@ class StudentTrainer:
         self.iteration, self.normalized = 0, False
         self.probe: dict[str, torch.Tensor] | None = None
         self.last_ckpt: Path | None = None
-        if resume and ck.latest(self.ckpt_dir) is not None:
-            self._load()
-        elif resume:
-            raise FileNotFoundError(f"{self.ckpt_dir}: no checkpoint to resume from")
+        if resumed is not None:
+            self._load(resumed)
         from torch.utils.tensorboard import SummaryWriter
 
         cfg.save(self.run_dir / "config.json")
@@ -262,11 +261,17 @@ class StudentTrainer:
             self.ckpt_dir, self.iteration, state, 1, self.cfg.keep_checkpoints
         )
 
-    def _load(self) -> None:
+    def _resume_state(self) -> dict:
+        """The newest checkpoint, refused if a teacher file changed since it was written."""
         info = ck.latest(self.ckpt_dir)
+        if info is None:
+            raise FileNotFoundError(f"{self.ckpt_dir}: no checkpoint to resume from")
         st = torch.load(ck.shared_path(self.ckpt_dir, int(info["iteration"])), weights_only=False)
         if "teacher_sha256" in st:  # checkpoints written before it was recorded: unchecked
             check_teachers_unchanged(st["teacher_sha256"], self.teacher_sha256, str(self.run_dir))
+        return st
+
+    def _load(self, st: dict) -> None:
         self.iteration, self.normalized = st["iteration"], st["normalized"]
         self.student.load_state_dict(st["student"])
         self.opt.load_state_dict(st["opt"])
