@@ -109,7 +109,15 @@ def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_p
     assert rows[-1]["eval/best"] is True  # the first evaluation is the best so far
     assert json.loads((tmp_path / "best.json").read_text())["iteration"] == 3
     assert list((tmp_path / "tb").iterdir())
-    from train.teacher.curves import clip_grid, eval_series, load_rows, plot, plot_clips, table
+    from train.teacher.curves import (
+        clip_grid,
+        eval_series,
+        load_rows,
+        plot,
+        plot_clips,
+        series,
+        table,
+    )
 
     assert plot([tmp_path]).stat().st_size > 1000
     names, its, grid = clip_grid(tmp_path)
@@ -117,6 +125,10 @@ def test_run_writes_config_metrics_checkpoints_filter_and_teacher(dataset, tmp_p
     assert np.all((grid >= 0) & (grid <= 1))
     assert plot_clips(tmp_path, tmp_path / "clips.png").stat().st_size > 1000
     assert plot([tmp_path, tmp_path], tmp_path / "cmp.png").stat().st_size > 1000
+    steps, _ = series(rows, "episode/return", "env-steps")
+    per_iter = cfg.env.num_envs * cfg.ppo.steps_per_env
+    assert list(steps) == [per_iter * r["iteration"] for r in rows if "episode/return" in r]
+    assert plot([tmp_path], tmp_path / "steps.png", x="env-steps").stat().st_size > 1000
     assert table(load_rows(tmp_path), every=2).count("\n") == 2
     (ev,) = eval_series(tmp_path)["evaluations"]
     assert ev["iteration"] == 3 and ev["success"] == pytest.approx(

@@ -2,6 +2,7 @@
 
 python -m train.teacher.curves runs/NAME             # writes runs/NAME/curves.png, a table
 python -m train.teacher.curves runs/A runs/B --out cmp.png   # runs overlaid, by name
+python -m train.teacher.curves runs/A runs/B --x env-steps   # runs of other batch sizes
 python -m train.teacher.curves runs/NAME --clips clips.png   # per held-out clip, per evaluation
 python -m train.teacher.curves runs/NAME --evals-json e.json # every evaluation, small to keep
 """
@@ -34,8 +35,13 @@ def load_rows(run_dir: str | Path) -> list[dict]:
     return [json.loads(x) for x in p.read_text().splitlines() if x.strip()]
 
 
-def series(rows: list[dict], key: str) -> tuple[np.ndarray, np.ndarray]:
-    pts = [(r["iteration"], r[key]) for r in rows if r.get(key) is not None]
+X_AXES = {"iteration": ("iteration", "iteration"), "env-steps": ("perf/env_steps", "env steps")}
+
+
+def series(rows: list[dict], key: str, x: str = "iteration") -> tuple[np.ndarray, np.ndarray]:
+    """(x, value) of each row that logged ``key``; ``x`` is a key of ``X_AXES``."""
+    xk = X_AXES[x][0]
+    pts = [(r[xk], r[key]) for r in rows if r.get(key) is not None and r.get(xk) is not None]
     if not pts:
         return np.zeros(0), np.zeros(0)
     it, v = zip(*pts, strict=True)
@@ -48,9 +54,10 @@ def smooth(v: np.ndarray, k: int = 25) -> np.ndarray:
     return np.convolve(v, np.ones(k) / k, mode="valid")
 
 
-def plot(run_dirs: list[str | Path], out: str | Path | None = None) -> Path:
+def plot(run_dirs: list[str | Path], out: str | Path | None = None, x: str = "iteration") -> Path:
     """The panels of each run (overlaid, labelled by folder name when there are several);
-    written to ``out`` (default: the first run's ``curves.png``)."""
+    written to ``out`` (default: the first run's ``curves.png``). ``x="env-steps"`` puts
+    runs of other samples per iteration on one axis of samples."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -60,7 +67,7 @@ def plot(run_dirs: list[str | Path], out: str | Path | None = None) -> Path:
     for n, run in enumerate(run_dirs):
         rows, color = load_rows(run), f"C{n}"
         for ax, (key, _title) in zip(axes.flat, PANELS, strict=True):
-            it, v = series(rows, key)
+            it, v = series(rows, key, x)
             if key.startswith("eval/"):  # a few points
                 ax.plot(it, v, "o-", lw=1.5, color=color, label=Path(run).name)
             elif len(v):
@@ -69,7 +76,7 @@ def plot(run_dirs: list[str | Path], out: str | Path | None = None) -> Path:
                 ax.plot(it[len(it) - len(s) :], s, lw=1.5, color=color, label=Path(run).name)
     for ax, (key, title) in zip(axes.flat, PANELS, strict=True):
         ax.set_title(title)
-        ax.set_xlabel("iteration")
+        ax.set_xlabel(X_AXES[x][1])
         ax.grid(alpha=0.3)
         if key == "ppo/lr":
             ax.set_yscale("log")
@@ -173,6 +180,8 @@ def main() -> None:
     ap.add_argument("--out", help="Figure path (default: the first run's curves.png).")
     ap.add_argument("--clips", help="Also write the first run's per-clip heat map here.")
     ap.add_argument("--evals-json", help="Also write the first run's evaluations (JSON) here.")
+    ap.add_argument("--x", choices=sorted(X_AXES), default="iteration",
+                    help="x axis: iterations, or env steps (runs of other batches).")  # fmt: skip
     args = ap.parse_args()
     if args.evals_json:
         Path(args.evals_json).write_text(json.dumps(eval_series(args.runs[0]), indent=1) + "\n")
@@ -181,7 +190,7 @@ def main() -> None:
         print(f"clips: {plot_clips(args.runs[0], args.clips)}")
     for run in args.runs:
         print(f"{run}\n{table(load_rows(run))}")
-    print(f"plot: {plot(args.runs, args.out)}")
+    print(f"plot: {plot(args.runs, args.out, args.x)}")
 
 
 if __name__ == "__main__":
