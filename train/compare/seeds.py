@@ -13,14 +13,18 @@ import numpy as np
 METRICS = ("success", "e_mpjpe", "e_mpkpe")
 
 
+def _present(rows: list[dict], key: str) -> list:
+    return [r[key] for r in rows if r.get(key) is not None]
+
+
 def mean_over(rows: list[dict], key: str) -> float | None:
     """The mean of ``key`` over the rows that have it (None: none has)."""
-    v = [r[key] for r in rows if r.get(key) is not None]
+    v = _present(rows, key)
     return float(np.mean(v)) if v else None
 
 
 def _std_over(rows: list[dict], key: str) -> float | None:
-    v = [r[key] for r in rows if r.get(key) is not None]
+    v = _present(rows, key)
     return float(np.std(v, ddof=1)) if len(v) > 1 else None
 
 
@@ -38,8 +42,9 @@ def merged_clips(per_seed: list[list[dict]]) -> list[dict]:
     and the mean errors."""
     out = []
     for rows in zip(*per_seed, strict=True):
-        if len({r["name"] for r in rows}) != 1:
-            raise ValueError(f"the seeds tracked other clips: {sorted({r['name'] for r in rows})}")
+        names = {r["name"] for r in rows}
+        if len(names) != 1:
+            raise ValueError(f"the seeds tracked other clips: {sorted(names)}")
         out.append({
             "name": rows[0]["name"], "family": rows[0]["family"],
             "success": float(np.mean([bool(r["success"]) for r in rows])),
