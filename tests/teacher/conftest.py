@@ -14,6 +14,7 @@ def dataset(tmp_path_factory):
     return write_dataset(
         root,
         {"train": [standing(2.0), squat(2.0), wave(2.0)],
+         "val": [squat(1.5, depth=0.35, name="squat_val")],
          "test": [squat(1.5, depth=0.4, name="squat_test")]},
     )  # fmt: skip
 

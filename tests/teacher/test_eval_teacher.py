@@ -68,10 +68,12 @@ def test_in_training_evaluation_on_sim_physics_is_what_eval_teacher_reports(data
     train_coarse(dataset, tmp_path, eval_every=2, eval_physics="sim")
     held_out = json.loads((tmp_path / "eval" / "eval_000002.json").read_text())
     assert (held_out["physics_dt"], held_out["lowlevel_hz"]) == (0.002, 500.0)
-    res = run_eval_teacher(EvalTeacherConfig(teacher=str(tmp_path)))
+    # the pick is made on val, so the test clips that score it stay unseen by the choice
+    assert [c["name"] for c in held_out["clips"]] == ["squat_val"]
+    res = run_eval_teacher(EvalTeacherConfig(teacher=str(tmp_path), split="val"))
     assert held_out["summary"]["success"] == res["success"]
     assert held_out["summary"]["e_mpkpe"] == pytest.approx(res["e_mpkpe"], abs=1e-9)
-    own = run_eval_teacher(EvalTeacherConfig(teacher=str(tmp_path), physics="run"))
+    own = run_eval_teacher(EvalTeacherConfig(teacher=str(tmp_path), split="val", physics="run"))
     assert own["e_mpkpe"] != pytest.approx(res["e_mpkpe"], abs=1e-9)
 
 

@@ -94,7 +94,11 @@ class TeacherTrainConfig(RgdConfig):
     data: str = Field("data/rgd", description="Data folder (rgd data build's OUT).")
     out: str = Field("runs/teacher", description="Run folder.")
     train_split: str = Field("train", description="Split list the teacher trains on.")
-    eval_split: str = Field("test", description="Held-out split for evaluation.")
+    eval_split: str = Field(
+        "val",
+        description="Held-out split of the in-training evaluations, which pick best_teacher.pt: "
+        "val, so that the test clips that score the pick stay unseen by the choice.",
+    )
     max_clips: int | None = Field(None, ge=1, description="Use at most this many clips.")
     exclude_families: ExcludeFamilies = ()
     slow_copies: SlowCopiesConfig = Field(
