@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from sim.g1_motion import MotionFileError
 from tests.teacher.conftest import quick_config
 from train.teacher.dist import Dist
 from train.teacher.runner import TeacherTrainer, TrainingStopped, run_train_teacher
@@ -213,3 +214,9 @@ def test_the_best_evaluation_keeps_its_networks_through_resume(dataset, tmp_path
     fresh = TeacherTrainer(quick_config(dataset, tmp_path, **kw), Dist())
     assert not (tmp_path / "best.json").exists() and not (tmp_path / "best_teacher.pt").exists()
     fresh.close()
+
+
+def test_a_data_folder_without_the_evaluation_split_is_refused_naming_it(dataset, tmp_path):
+    # the default pick is on val: a folder without one says so instead of skipping the pick
+    with pytest.raises(MotionFileError, match="no split 'holdout' .*lists test, train, val"):
+        TeacherTrainer(quick_config(dataset, tmp_path, eval_split="holdout"), Dist())
