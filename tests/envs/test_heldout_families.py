@@ -84,9 +84,9 @@ def test_teacher_cli_excludes_and_refuses_to_resume_with_another_exclusion(data,
 
     r = _teacher(data, tmp_path / "bad", "--exclude-families", "backflip")
     assert r.returncode == 2 and "backflip" in r.stderr, r.stderr[-1500:]
-    out = tmp_path / "run"
+    out = tmp_path / "run"  # the data has no val split: evaluate on test
     r = _teacher(data, out, "--exclude-families", "wave", "--stage1-iters", "1",
-                 "--stage2-iters", "0")  # fmt: skip
+                 "--stage2-iters", "0", "--set", "eval_split=test")  # fmt: skip
     assert r.returncode == 0, r.stderr[-3000:]
     assert torch.load(out / "teacher.pt", weights_only=False)["exclude_families"] == ["wave"]
     r = _teacher(data, out, "--resume", "--exclude-families", "squat")
