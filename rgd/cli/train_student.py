@@ -82,6 +82,10 @@ def _config(
                     if k in ("teacher", "data", "autoencoder", "iterations")}  # fmt: skip
             # the folder resumed is the one written to, even if it was copied or moved
             return StudentTrainConfig.model_validate({**cfg.model_dump(), **keep, "out": str(out)})
+        missing = [f"--{k}" for k in ("teacher", "data") if k not in fields]
+        if missing:
+            fail(f"missing {' and '.join(missing)}: a new run needs them "
+                 "(a --resume of a run with RUN/config.json reads them from it)")  # fmt: skip
         base = get_preset("train.student", preset)
         net = fields.pop("kind", None)
         merged = {**base.model_dump(), **fields}
@@ -96,8 +100,12 @@ def _config(
 
 @train_app.command("student")
 def student_cmd(
-    teacher: Annotated[str, typer.Option(help=_H("teacher"))],
-    data: Annotated[str, typer.Option(help=_H("data"))],
+    teacher: Annotated[
+        str | None, typer.Option(help=_H("teacher") + " Required unless --resume.")
+    ] = None,
+    data: Annotated[
+        str | None, typer.Option(help=_H("data") + " Required unless --resume.")
+    ] = None,
     autoencoder: Annotated[str | None, typer.Option(help=_H("autoencoder"))] = None,
     generator: Annotated[str | None, typer.Option(help=_H("generator"))] = None,
     kind: Annotated[

@@ -38,7 +38,7 @@ def _headline(row: dict) -> str:
 
 
 def _config(
-    data: Path,
+    data: Path | None,
     preset: str,
     out: Path | None,
     resume: bool,
@@ -62,8 +62,11 @@ def _config(
             keep = {k: v for k, v in overrides.items() if k in ("stage1_iters", "stage2_iters")}
             # the folder resumed is the one written to, even if it was copied or moved
             return TeacherTrainConfig.model_validate(
-                {**cfg.model_dump(), "data": str(data), **keep, "out": str(out)}
+                {**cfg.model_dump(), "data": str(data or cfg.data), **keep, "out": str(out)}
             )
+        if data is None:
+            fail("missing --data: a new run needs it (a --resume of a run with "
+                 "RUN/config.json reads it from it)")  # fmt: skip
         base = get_preset("train.teacher", preset)
         fields = {**base.model_dump(), "data": str(data), **overrides}
         if out is not None:
@@ -75,7 +78,9 @@ def _config(
 
 @train_app.command("teacher")
 def teacher_cmd(
-    data: Annotated[Path, typer.Option(help=_H("data"))],
+    data: Annotated[
+        Path | None, typer.Option(help=_H("data") + " Required unless --resume.")
+    ] = None,
     preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
     out: Annotated[Path | None, typer.Option(help=_H("out"))] = None,
     resume: Annotated[

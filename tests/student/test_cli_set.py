@@ -72,3 +72,17 @@ def test_family_teacher_option_names_one_teacher_per_family(capsys):
         with pytest.raises(typer.Exit):
             family_teacher_fields(bad)
         assert said in capsys.readouterr().err
+
+
+def test_a_resume_reads_teacher_and_data_from_the_run_a_new_run_needs_them(tmp_path, capsys):
+    _saved_run(tmp_path)
+    cfg = _config("quick", tmp_path / "s", True, {})
+    assert (cfg.teacher, cfg.data) == ("t", "d")
+    assert _config("quick", tmp_path / "s", True, {"data": "moved"}).data == "moved"
+    with pytest.raises(typer.Exit):
+        _config("quick", tmp_path / "new", False, {"data": "d"})
+    assert "missing --teacher: a new run needs them" in capsys.readouterr().err
+    with pytest.raises(typer.Exit):
+        _config("quick", tmp_path / "new", False, {})
+    assert "missing --teacher and --data" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()

@@ -7,6 +7,9 @@ import signal
 import subprocess
 import time
 
+import pytest
+import typer
+
 from tests.conftest import rgd_exe, wait_for
 
 
@@ -88,3 +91,15 @@ def test_a_resumed_copy_writes_to_itself_not_the_original(tmp_path):
     copy.mkdir()
     (copy / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
     assert _config(tmp_path / "d", "quick", copy, True, {}, None).out == str(copy)
+
+
+def test_a_resume_reads_data_from_the_run_a_new_run_needs_it(tmp_path, capsys):
+    from rgd.cli.train_teacher import _config
+
+    cfg = _config(tmp_path / "d", "quick", tmp_path / "a", False, {}, None)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "config.json").write_text(json.dumps(cfg.model_dump(mode="json")))
+    assert _config(None, "quick", tmp_path / "a", True, {}, None).data == str(tmp_path / "d")
+    with pytest.raises(typer.Exit):
+        _config(None, "quick", tmp_path / "b", False, {}, None)
+    assert "missing --data: a new run needs it" in capsys.readouterr().err
