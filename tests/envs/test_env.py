@@ -337,3 +337,6 @@ def test_a_recorded_clip_ends_on_its_last_frame_not_on_the_next_reset(lib):
         assert rec[c]["root_ref"][-1] == pytest.approx(lib.root_pos[last])
         # the robot is where the last step took it, not back at the clip's first frame
         assert np.abs(rec[c]["q"][-1] - rec[c]["q"][-2]).max() < 0.1
+        # every tick's commanded targets, one row fewer than frames
+        assert rec[c]["q_des"].shape == (lib.length[c] - 1, 23)
+        assert rec[c]["q_des"][0] == pytest.approx(lib.joint_pos[lib.start[c] + 1], abs=1e-9)

@@ -26,6 +26,8 @@ def _check(res: dict, clips: int) -> None:
     assert sum(f["clips"] for f in res["families"].values()) == clips
     for row in res["per_clip"]:
         assert row["frames"] > 0 and isinstance(row["success"], bool)
+        assert row["action_rate"] >= 0.0 and row["action_jerk"] >= 0.0  # commands recorded
+    assert res["action_jerk"] == pytest.approx(np.mean([r["action_jerk"] for r in res["per_clip"]]))
 
 
 def _eval(artifacts, data, *extra, timeout=240):
@@ -45,7 +47,8 @@ def test_in_process_writes_well_formed_json_and_the_table(quick_artifacts, eval_
     assert res["mode"] == "in_process" and res["latents"] == "generate"
     assert res["artifact_name"] == "random-quick" and res["split"] == "test"
     assert set(res["families"]) == {"squat_test", "wave_test"}
-    assert "E_mpkpe" in r.stdout and "squat_test" in r.stdout and "wave_test" in r.stdout
+    assert "E_mpkpe" in r.stdout and "jerk" in r.stdout
+    assert "squat_test" in r.stdout and "wave_test" in r.stdout
 
 
 def test_families_track_only_their_clips_and_a_misspelt_one_is_refused(
@@ -108,7 +111,9 @@ def test_through_lcm_one_short_clip(lcm_netns, quick_artifacts, eval_data, tmp_p
     assert "host: CPU steal" in r.stdout
     assert res["per_clip"][0]["frames"] == 60  # the 1.2 s reference at 50 Hz
     assert res["e_mpkpe"] < 1.0  # root-relative: a robot on the gantry stays within reach
-    assert list((tmp_path / "logs").glob("session_*/rgd-*.lcmlog"))
+    # the jerk is the daemon's own commands': every tick from the clip's start is in the log
+    cmds = np.array([m.q for log in logs for m in read_log(log).of(protocol.LOWCMD)])
+    assert 0.0 < res["per_clip"][0]["action_jerk"] < np.abs(np.diff(cmds, 2, axis=0)).max()
 
 
 def test_stand_start_in_process_begins_at_home_with_the_reference_moved_there(

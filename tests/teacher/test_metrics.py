@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from train.metrics.tracking import (
+    action_smoothness,
     clip_metrics,
     e_mpjpe,
     e_mpkpe,
@@ -78,3 +79,25 @@ def test_clip_metrics_average_up_to_the_failure():
     assert s["clips"] == 2 and s["success"] == 0.5
     assert m.tracked == 0.5 and s["tracked"] == pytest.approx(0.75)
     assert s["e_mpjpe"] == pytest.approx(0.1) and s["e_mpjpe_success"] == pytest.approx(0.1)
+
+
+def test_action_rate_and_jerk_by_hand_up_to_the_failure():
+    # one joint: 0, 0.1, 0.3, 0.3 -> |diff| 0.1, 0.2, 0 (rate 0.1); |diff2| 0.1, 0.2 (jerk 0.15)
+    q_des = np.array([[0.0], [0.1], [0.3], [0.3]])
+    assert action_smoothness(q_des) == pytest.approx({"action_rate": 0.1, "action_jerk": 0.15})
+    assert action_smoothness(q_des[:2]) == {"action_rate": pytest.approx(0.1), "action_jerk": None}
+    assert action_smoothness(None) == {"action_rate": None, "action_jerk": None}
+    t = 6
+    z, quat = np.zeros((t, 1)), np.tile(UP, (t, 1))
+    kp = np.zeros((t, 1, 3))
+    kp[4:, 0, 2] = -0.7  # fell at frame 4: the commands of ticks 0-2 count (frames 1-3)
+    cmd = np.array([[0.0], [0.1], [0.3], [5.0], [-5.0]])
+    m = clip_metrics("c", z, z, kp, np.zeros_like(kp), z.repeat(3, 1), z.repeat(3, 1), quat,
+                     quat, q_des=cmd)  # fmt: skip
+    assert m.failed_at == 4
+    assert (m.action_rate, m.action_jerk) == pytest.approx((0.15, 0.1))
+    plain = clip_metrics("d", z, z, kp, np.zeros_like(kp), z.repeat(3, 1), z.repeat(3, 1),
+                         quat, quat)  # fmt: skip
+    s = summarize([m, plain])
+    assert s["action_rate"] == pytest.approx(0.15) and s["action_jerk"] == pytest.approx(0.1)
+    assert summarize([plain])["action_jerk"] is None

@@ -9,7 +9,8 @@ clips one after the other while it is healthy; a session whose robot fell or fau
 stopped and the next clip gets a fresh one. The daemon's session log holds every message;
 from it, per clip: the ``started`` event's time t0, then per reference frame k (50 Hz) the
 privileged sim truth (``G1_SIM_TRUTH``: pelvis pose, key bodies) and the measured joints
-(``G1_LOWSTATE``) nearest to t0 + k / 50 s. The reference is moved to where the robot stood
+(``G1_LOWSTATE``) nearest to t0 + k / 50 s, and the daemon's commands (``G1_LOWCMD``,
+one per tick) from t0 on. The reference is moved to where the robot stood
 at t0 (``report.align_reference``) and compared frame by frame.
 """
 
@@ -20,12 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
+from lcm_types import lowcmd_t
 from policies.manifest import read_manifest
 from rgd import protocol
 from rgd.daemon.client import EVENT_NAMES
 from rgd.daemon.harness import DaemonProcess, wait_prompt_end
 from rgd.daemon.replay import read_log
 from rgd.machine_probe import cpu_times, steal_pct
+from sim.g1_facts import NUM_JOINTS
 from train.envs.motion_lib import MotionLibrary
 from train.eval_tracking.report import align_reference
 from train.student.latents import clip_prompt
@@ -45,8 +48,10 @@ def session_records(log: Path, runs: list[dict], lib: MotionLibrary) -> dict[int
     truth, states = s.of(protocol.SIM_TRUTH), s.of(protocol.LOWSTATE)
     if not truth or not states:
         raise RuntimeError(f"{log}: no sim truth or low state recorded")
+    cmds = [m for m in s.of(protocol.LOWCMD) if m.mode == lowcmd_t.MODE_NORMAL]
     tt = np.array([m.utime for m in truth], dtype=np.float64)
     ts = np.array([m.utime for m in states], dtype=np.float64)
+    tc = np.array([m.utime for m in cmds], dtype=np.float64)
     out = {}
     for run in runs:
         c = run["clip"]
@@ -59,6 +64,8 @@ def session_records(log: Path, runs: list[dict], lib: MotionLibrary) -> dict[int
             "root": np.array([truth[i].root_pos for i in it]), "root_ref": lib.root_pos[g],
             "quat": np.array([truth[i].root_quat for i in it]), "quat_ref": lib.root_quat[g],
         }  # fmt: skip
+        first = int(np.searchsorted(tc, run["t0_us"]))  # the daemon sends one per tick
+        r["q_des"] = np.array([m.q for m in cmds[first : first + n - 1]]).reshape(-1, NUM_JOINTS)
         out[c] = align_reference(r)
     return out
 

@@ -2,8 +2,9 @@
 
 A *record* is one tracked clip: per-frame arrays of the robot and of its reference, aligned
 frame by frame (``q``, ``q_ref`` (T, 23); ``kp``, ``kp_ref`` (T, 12, 3); ``root``,
-``root_ref`` (T, 3); ``quat``, ``quat_ref`` (T, 4)), as ``train.teacher.evaluate.record_clips``
-returns them. Metrics are ``train.metrics.tracking`` on those arrays.
+``root_ref`` (T, 3); ``quat``, ``quat_ref`` (T, 4); and the commanded targets ``q_des``
+(T - 1, 23)), as ``train.teacher.evaluate.record_clips`` returns them. Metrics are
+``train.metrics.tracking`` on those arrays.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ HEADLINE = ("clips", "success", "e_mpjpe", "e_mpkpe")
 
 def record_metrics(name: str, r: dict[str, np.ndarray]) -> ClipMetrics:
     return clip_metrics(name, r["q"], r["q_ref"], r["kp"], r["kp_ref"], r["root"],
-                        r["root_ref"], r["quat"], r["quat_ref"])  # fmt: skip
+                        r["root_ref"], r["quat"], r["quat_ref"], q_des=r.get("q_des"))  # fmt: skip
 
 
 def failed_clip(name: str, frames: int) -> ClipMetrics:
@@ -96,13 +97,15 @@ def table(res: dict, title: str):
     from rich.table import Table
 
     t = Table(title=title)
-    for col in ("set", "clips", "success", "E_mpjpe [rad]", "E_mpkpe [m]", "tracked"):
+    cols = ("set", "clips", "success", "E_mpjpe [rad]", "E_mpkpe [m]", "tracked",
+            "jerk [rad/tick²]")  # fmt: skip
+    for col in cols:
         t.add_column(col, justify="left" if col == "set" else "right")
 
     def row(name: str, s: dict, style: str | None = None) -> None:
         f = lambda k, p=3: "n/a" if s.get(k) is None else f"{s[k]:.{p}f}"  # noqa: E731
         t.add_row(name, str(s.get("clips", 0)), f("success"), f("e_mpjpe"), f("e_mpkpe"),
-                  f("tracked"), style=style)  # fmt: skip
+                  f("tracked"), f("action_jerk", 4), style=style)  # fmt: skip
 
     row("all", res, "bold")
     for fam, s in res["families"].items():

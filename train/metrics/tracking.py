@@ -11,6 +11,11 @@ Per clip, from the robot's and the reference's per-frame arrays:
   ``mean_t mean_k |(p_k - r) - (p^_k - r^)|`` (m), r the pelvis position; the global variant
   (no root subtraction) is reported as ``e_mpkpe_global``.
 
+* action rate and action jerk: where the record holds the commanded joint targets
+  ``q_des`` (one row per 20 ms tick), ``mean_t mean_j |Δq_des|`` and ``mean_t mean_j
+  |Δ²q_des|`` (rad per tick): how far the targets move each tick, and how much of that is
+  chatter rather than motion (not in the paper; a real G1's motors feel the second).
+
 Errors are averaged over the frames tracked up to the failure (all frames for a success).
 ``summarize`` averages clips: success rate, the mean share of each clip tracked before its
 failure (``tracked``), and mean errors over all clips (and over the successful ones,
@@ -78,6 +83,8 @@ class ClipMetrics:
     e_mpkpe_global: float
     frames: int
     failed_at: int | None
+    action_rate: float | None = None
+    action_jerk: float | None = None
 
     @property
     def tracked(self) -> float:
@@ -100,8 +107,10 @@ def clip_metrics(
     root_quat_ref: np.ndarray,
     max_deviation_m: float = MAX_DEVIATION_M,
     max_pitch_rad: float = MAX_PITCH_RAD,
+    q_des: np.ndarray | None = None,
 ) -> ClipMetrics:
-    """Metrics of one tracked clip; all arrays are per frame, aligned."""
+    """Metrics of one tracked clip; all arrays are per frame, aligned. ``q_des``: the
+    targets commanded at frames 0, 1, ... (the robot reaches frame k + 1 on the k-th)."""
     fail = failure_frame(
         kp, kp_ref, root_pitch(root_quat), root_pitch(root_quat_ref), max_deviation_m,
         max_pitch_rad,
@@ -116,7 +125,19 @@ def clip_metrics(
         e_mpkpe_global=e_mpkpe_global(kp[s], kp_ref[s]),
         frames=len(q),
         failed_at=fail,
+        **action_smoothness(None if q_des is None else np.asarray(q_des)[: n - 1]),
     )
+
+
+def action_smoothness(q_des: np.ndarray | None) -> dict[str, float | None]:
+    """``action_rate`` and ``action_jerk`` (rad per tick) of (T, J) commanded targets; None
+    where there are too few ticks (or no targets recorded)."""
+    out: dict[str, float | None] = {"action_rate": None, "action_jerk": None}
+    if q_des is not None and len(q_des) >= 2:
+        out["action_rate"] = float(np.abs(np.diff(q_des, axis=0)).mean())
+    if q_des is not None and len(q_des) >= 3:
+        out["action_jerk"] = float(np.abs(np.diff(q_des, 2, axis=0)).mean())
+    return out
 
 
 def summarize(clips: list[ClipMetrics]) -> dict:
@@ -129,4 +150,7 @@ def summarize(clips: list[ClipMetrics]) -> dict:
     for k in ("e_mpjpe", "e_mpkpe", "e_mpkpe_global"):
         out[k] = float(np.mean([getattr(c, k) for c in clips]))
         out[f"{k}_success"] = float(np.mean([getattr(c, k) for c in ok])) if ok else None
+    for k in ("action_rate", "action_jerk"):
+        v = [getattr(c, k) for c in clips if getattr(c, k) is not None]
+        out[k] = float(np.mean(v)) if v else None
     return out

@@ -16,6 +16,7 @@ import torch
 
 from policies.teacher import TeacherActorCritic
 from sim.config import G1SimConfig
+from sim.g1_facts import NUM_JOINTS
 from train.envs.config import AssistConfig, DRConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary
 from train.envs.tracking_env import TrackingEnv
@@ -78,7 +79,8 @@ def record_clips(
     latency_ms: tuple[float, float] | None = None,
 ) -> dict[int, dict[str, np.ndarray]]:
     """Track each clip once from frame 0 (``eval_env_config``'s environment); per clip the
-    per-frame robot and reference arrays (frame 0 is the initial state)."""
+    per-frame robot and reference arrays (frame 0 is the initial state), and the targets
+    ``act`` commanded (``q_des``, one row fewer)."""
     out: dict[int, dict[str, np.ndarray]] = {}
     for lo in range(0, len(clips), max_envs):
         wave = clips[lo : lo + max_envs]
@@ -105,13 +107,17 @@ def _snapshot(env: TrackingEnv) -> dict[str, np.ndarray]:
 def _record_wave(act: Act, env: TrackingEnv, wave: list[int]) -> dict[int, dict]:
     lengths = env.lib.length[wave]
     frames: list[dict[str, np.ndarray]] = [_snapshot(env)]
+    targets: list[np.ndarray] = []
     for _ in range(int(lengths.max()) - 1):
-        env.step_targets(act(env))
+        q_des = np.asarray(act(env), np.float64)
+        env.step_targets(q_des)
+        targets.append(q_des)
         frames.append(_snapshot(env))
     out = {}
     for i, c in enumerate(wave):
         n = int(lengths[i])
         out[c] = {k: np.stack([f[k][i] for f in frames[:n]]) for k in frames[0]}
+        out[c]["q_des"] = np.array([q[i] for q in targets[: n - 1]]).reshape(n - 1, NUM_JOINTS)
     return out
 
 
@@ -136,6 +142,7 @@ def evaluate(
             r["root_ref"],
             r["quat"],
             r["quat_ref"],
+            q_des=r["q_des"],
         )  # fmt: skip
         for c, r in rec.items()
     ]
