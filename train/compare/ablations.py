@@ -129,7 +129,8 @@ def ddim_curve(art, data: str, cfg: EvalAblationsConfig, echo) -> list[dict]:
         res = _track(art, data, cfg, steps=k)
         rows.append({"steps": k, "latency_ms": student_latency(art, k, cfg.latency_iters),
                      "success": res["success"], "e_mpjpe": res["e_mpjpe"],
-                     "e_mpkpe": res["e_mpkpe"], "clips": res["clips"]})  # fmt: skip
+                     "e_mpkpe": res["e_mpkpe"], "action_jerk": res["action_jerk"],
+                     "clips": res["clips"]})  # fmt: skip
     return rows
 
 
@@ -333,23 +334,26 @@ def _pm(v: dict, key: str) -> str:
 def student_markdown(res: dict, names: dict[str, str]) -> str:
     """One row per student; with several seeds per kind, a row per seed, the mean ± std
     over seeds, the difference with its permutation p, and each family's share tracked."""
-    head = ["Student", "Clips", "Succ. ↑", "E_mpjpe [rad] ↓", "E_mpkpe [m] ↓"]
+    head = ["Student", "Clips", "Succ. ↑", "E_mpjpe [rad] ↓", "E_mpkpe [m] ↓", "Jerk [rad] ↓"]
     rows = []
     for k, v in res["student"].items():
         if "per_seed" not in v:
-            rows.append([names[k], v["clips"], v["success"], v["e_mpjpe"], v["e_mpkpe"]])
+            rows.append([names[k], v["clips"], v["success"], v["e_mpjpe"], v["e_mpkpe"],
+                         v.get("action_jerk")])  # fmt: skip
             continue
         rows += [[f"{names[k]}, {_seed_label(r)}", r["clips"], r["success"], r["e_mpjpe"],
-                  r["e_mpkpe"]] for r in v["per_seed"]]  # fmt: skip
+                  r["e_mpkpe"], r.get("action_jerk")] for r in v["per_seed"]]  # fmt: skip
         rows.append([f"**{names[k]}, mean ± std over {v['seeds']} seeds**", v["clips"],
-                     _pm(v, "success"), _pm(v, "e_mpjpe"), _pm(v, "e_mpkpe")])  # fmt: skip
+                     _pm(v, "success"), _pm(v, "e_mpjpe"), _pm(v, "e_mpkpe"),
+                     _pm(v, "action_jerk")])  # fmt: skip
     out = [md_table(head, rows)]
     d = res.get("student_difference")
     if d:
         out.append(
             f"Diffusion − MLP over seeds: success {d['success']:+.3f} (permutation p = "
             f"{fmt(d['success_p'])}), E_mpjpe {d['e_mpjpe']:+.4f} rad (p = {fmt(d['e_mpjpe_p'])}"
-            f"), E_mpkpe {d['e_mpkpe']:+.4f} m (p = {fmt(d['e_mpkpe_p'])})"
+            f"), E_mpkpe {d['e_mpkpe']:+.4f} m (p = {fmt(d['e_mpkpe_p'])}), action jerk "
+            f"{fmt(d.get('action_jerk'))} rad (p = {fmt(d.get('action_jerk_p'))})"
         )
     fams = {k: v["families"] for k, v in res["student"].items() if "per_seed" in v}
     if len(fams) == len(res["student"]):
@@ -376,14 +380,15 @@ def markdown(res: dict) -> str:
                   "Held-out clips", "Held-out succ.", "Held-out E_mpkpe [m]"], gen_rows),
     ]  # fmt: skip
     ddim_rows = [
-        [r["steps"], r["latency_ms"]["p50"], r["latency_ms"]["p99"], r["success"], r["e_mpkpe"]]
-        if "latency_ms" in r else [r["steps"], r["not_run"], "", "", ""]
+        [r["steps"], r["latency_ms"]["p50"], r["latency_ms"]["p99"], r["success"], r["e_mpkpe"],
+         r.get("action_jerk")]
+        if "latency_ms" in r else [r["steps"], r["not_run"], "", "", "", ""]
         for r in res["ddim"]
     ]  # fmt: skip
     if ddim_rows:
         parts += ["**DDIM steps vs tick latency vs success**",
                   md_table(["DDIM steps", "Tick p50 [ms]", "Tick p99 [ms]", "Succ. ↑",
-                            "E_mpkpe [m] ↓"], ddim_rows)]  # fmt: skip
+                            "E_mpkpe [m] ↓", "Jerk [rad] ↓"], ddim_rows)]  # fmt: skip
     else:
         parts += ["**DDIM steps vs tick latency vs success**: not run (no --ddim-steps)"]
     t_head = ["Teacher", "Iterations", "Env steps", "Eval clips", "Succ. ↑", "E_mpjpe [rad] ↓",

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-METRICS = ("success", "e_mpjpe", "e_mpkpe")
+METRICS = ("success", "e_mpjpe", "e_mpkpe", "action_jerk")
 
 
 def _present(rows: list[dict], key: str) -> list:
