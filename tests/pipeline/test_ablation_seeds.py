@@ -79,10 +79,13 @@ def test_ablations_over_seeds_end_to_end(tmp_path):
         assert [r["artifact"] for r in v["per_seed"]] == arts[k]
         assert v["success"] == pytest.approx(np.mean([r["success"] for r in v["per_seed"]]))
         assert v["e_mpkpe"] == pytest.approx(np.mean([r["e_mpkpe"] for r in v["per_seed"]]))
+        jerk = [r["action_jerk"] for r in v["per_seed"]]
+        assert v["action_jerk"] == pytest.approx(np.mean(jerk)) and min(jerk) > 0.0
         assert len(v["per_clip"]) == v["clips"] == 2
         assert len(res["generalization"][k]["per_seed"]) == 2
     d = res["student_difference"]
     assert d["of"] == "diffusion - mlp" and 0.0 < d["e_mpkpe_p"] <= 1.0
     md = res["markdown"]
-    assert "mean ± std over 2 seeds" in md and "permutation p" in md
+    assert "mean ± std over 2 seeds" in md and "permutation p" in md and "Jerk [rad]" in md
+    assert res["ddim"][0]["action_jerk"] > 0.0 and "action jerk" in md
     assert "share of seeds × clips tracked" in md

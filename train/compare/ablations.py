@@ -37,6 +37,7 @@ from train.compare.common import (
 from train.compare.config import EvalAblationsConfig
 from train.compare.head import head_comparison, head_markdown
 from train.compare.seeds import (
+    METRICS,
     family_shares,
     kind_difference,
     mean_over,
@@ -229,7 +230,7 @@ def _student_seed(art, path: str, kind: str, data: str, cfg: EvalAblationsConfig
     seed = st.get("seed") if isinstance(st, dict) else None  # None: not trained by rgd
     echo(f"student {kind} ({path}, training seed {seed}): tracking in-process ...")
     r = _track(art, data, cfg)
-    row = {key: r.get(key) for key in ("clips", "success", "e_mpjpe", "e_mpkpe")}
+    row = {key: r.get(key) for key in ("clips", *METRICS)}
     row.update(artifact=path, training_seed=seed, per_clip=r["per_clip"])
     h = _heldout(art, data, cfg, heldout_fams, echo)
     g = split_families(r, cfg.heldout_families, h)
