@@ -63,6 +63,8 @@ def test_resume_continues_exactly(student_data, autoencoder_run, teacher_file, t
     run_train_student(part)
     res = run_train_student(part.model_copy(update={"iterations": 4}), resume=True)
     assert res["iteration"] == 4
+    assert res["first"]["iteration"] == 1  # progress is still told against the untrained one
+    assert res["first"]["loss/probe_action_mse_initial"] > 0.0
     a = torch.load(tmp_path / "a" / "student.pt", weights_only=False)["state_dict"]
     b = torch.load(tmp_path / "b" / "student.pt", weights_only=False)["state_dict"]
     for k in a:

@@ -311,13 +311,24 @@ class StudentTrainer:
         self.writer.close()
 
 
+def _first_row(run_dir: Path) -> dict | None:
+    """The run's first logged iteration (the untrained student's probe loss), which a
+    resumed run reports its progress against."""
+    log = run_dir / "metrics.jsonl"
+    if not log.is_file():
+        return None
+    with log.open() as f:
+        line = f.readline()
+    return json.loads(line) if line.strip() else None
+
+
 def run_train_student(
     cfg: StudentTrainConfig, resume: bool = False, progress: Progress | None = None
 ) -> dict:
     """Train (or continue) a student and export it; returns a summary."""
     trainer = StudentTrainer(cfg, resume)
     row: dict = {}
-    status, artifact, first = "finished", None, None
+    status, artifact, first = "finished", None, _first_row(trainer.run_dir) if resume else None
     try:
         with _Stop() as stop:
             while trainer.iteration < cfg.iterations:
