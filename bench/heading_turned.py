@@ -24,7 +24,7 @@ from sim.geometry import rpy
 from train.data.heldout import parse_families
 from train.eval_tracking.config import EvalTrackingConfig
 from train.eval_tracking.inprocess import run_inprocess
-from train.eval_tracking.report import record_metrics
+from train.metrics.tracking import record_metrics
 from train.student.latents import tracked_clips
 
 

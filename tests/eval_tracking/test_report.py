@@ -13,10 +13,9 @@ from train.eval_tracking.report import (
     align_reference,
     best_and_worst,
     failed_clip,
-    record_metrics,
     write_json,
 )
-from train.metrics.tracking import ClipMetrics
+from train.metrics.tracking import ClipMetrics, record_metrics
 
 
 def _clip(name, ok, jpe, kpe, frames=100, failed_at=None):

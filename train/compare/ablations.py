@@ -62,7 +62,8 @@ def _track(
     clip of theirs); the aggregate with per-clip rows."""
     from train.eval_tracking.config import EvalTrackingConfig
     from train.eval_tracking.inprocess import run_inprocess
-    from train.eval_tracking.report import aggregate, record_metrics
+    from train.eval_tracking.report import aggregate
+    from train.metrics.tracking import record_metrics
     from train.student.latents import tracked_clips
 
     split, clips = (split, None) if split else (cfg.split, cfg.clips)

@@ -17,14 +17,9 @@ import numpy as np
 
 from rgd.machine_probe import steal_is_noisy
 from sim.geometry import quat_mul, rpy
-from train.metrics.tracking import ClipMetrics, clip_metrics, summarize
+from train.metrics.tracking import ClipMetrics, summarize
 
 HEADLINE = ("clips", "success", "e_mpjpe", "e_mpkpe")
-
-
-def record_metrics(name: str, r: dict[str, np.ndarray]) -> ClipMetrics:
-    return clip_metrics(name, r["q"], r["q_ref"], r["kp"], r["kp_ref"], r["root"],
-                        r["root_ref"], r["quat"], r["quat_ref"], q_des=r.get("q_des"))  # fmt: skip
 
 
 def failed_clip(name: str, frames: int) -> ClipMetrics:

@@ -14,10 +14,10 @@ from train.eval_tracking.report import (
     aggregate,
     best_and_worst,
     failed_clip,
-    record_metrics,
     render_record,
     write_json,
 )
+from train.metrics.tracking import record_metrics
 from train.student.latents import tracked_clips
 
 

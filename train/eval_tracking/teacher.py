@@ -19,10 +19,10 @@ from train.eval_tracking.config import EvalTeacherConfig
 from train.eval_tracking.report import (
     aggregate,
     best_and_worst,
-    record_metrics,
     render_record,
     write_json,
 )
+from train.metrics.tracking import record_metrics
 from train.teacher.checkpoint import load_teacher
 from train.teacher.evaluate import eval_latency, record_clips, teacher_act
 

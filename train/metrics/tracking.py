@@ -132,12 +132,19 @@ def clip_metrics(
 def action_smoothness(q_des: np.ndarray | None) -> dict[str, float | None]:
     """``action_rate`` and ``action_jerk`` (rad per tick) of (T, J) commanded targets; None
     where there are too few ticks (or no targets recorded)."""
-    out: dict[str, float | None] = {"action_rate": None, "action_jerk": None}
-    if q_des is not None and len(q_des) >= 2:
-        out["action_rate"] = float(np.abs(np.diff(q_des, axis=0)).mean())
-    if q_des is not None and len(q_des) >= 3:
-        out["action_jerk"] = float(np.abs(np.diff(q_des, 2, axis=0)).mean())
-    return out
+    ticks = 0 if q_des is None else len(q_des)
+
+    def mean_diff(order: int) -> float | None:
+        return float(np.abs(np.diff(q_des, order, axis=0)).mean()) if ticks > order else None
+
+    return {"action_rate": mean_diff(1), "action_jerk": mean_diff(2)}
+
+
+def record_metrics(name: str, r: dict[str, np.ndarray]) -> ClipMetrics:
+    """``clip_metrics`` of a record (``train.teacher.evaluate.record_clips``' per-clip dict,
+    or one read back from an LCM session log)."""
+    return clip_metrics(name, r["q"], r["q_ref"], r["kp"], r["kp_ref"], r["root"],
+                        r["root_ref"], r["quat"], r["quat_ref"], q_des=r.get("q_des"))  # fmt: skip
 
 
 def summarize(clips: list[ClipMetrics]) -> dict:

@@ -20,7 +20,7 @@ from sim.g1_facts import NUM_JOINTS
 from train.envs.config import AssistConfig, DRConfig, TerminationConfig, TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary
 from train.envs.tracking_env import TrackingEnv
-from train.metrics.tracking import ClipMetrics, clip_metrics
+from train.metrics.tracking import ClipMetrics, record_metrics
 from train.teacher.config import FilterConfig
 
 Act = Callable[[TrackingEnv], np.ndarray]
@@ -131,21 +131,7 @@ def evaluate(
     """Tracking metrics of ``clips`` (default all) of ``lib`` (``record_clips``'s run)."""
     clips = list(range(lib.num_clips)) if clips is None else clips
     rec = record_clips(act, lib, cfg, clips, latency_ms=latency_ms)
-    return [
-        clip_metrics(
-            lib.names[c],
-            r["q"],
-            r["q_ref"],
-            r["kp"],
-            r["kp_ref"],
-            r["root"],
-            r["root_ref"],
-            r["quat"],
-            r["quat_ref"],
-            q_des=r["q_des"],
-        )  # fmt: skip
-        for c, r in rec.items()
-    ]
+    return [record_metrics(lib.names[c], r) for c, r in rec.items()]
 
 
 def filter_errors(
