@@ -211,6 +211,13 @@ class StudentConfig(RgdConfig):
         description="Condition embedding width (128 keeps the per-tick modulation product "
         "inside a core's L2 cache: 0.56 vs 0.64 ms at 256).",
     )
+    cond_depth: int = Field(
+        1,
+        ge=1,
+        le=8,
+        description="SiLU + linear layers of the condition encoder after its input projection "
+        "(1: one, the paper-size student; more gives the state a deeper path to the action).",
+    )
     freq_dim: int = Field(128, ge=8, description="Sinusoidal step-embedding size.")
     train_timesteps: int = Field(100, ge=2, description="Diffusion training steps.")
     noise_schedule: Literal["cosine", "linear"] = Field("cosine", description="Betas.")

@@ -38,6 +38,8 @@ class FastDiffusionStudent(nn.Module):
     whose per-layer views are made once, here (one control thread per module).
     """
 
+    w_c: list[Tensor]
+    b_c: list[Tensor]
     w_layers: list[Tensor]
     b_layers: list[Tensor]
     tables: dict[int, Tensor]
@@ -57,7 +59,9 @@ class FastDiffusionStudent(nn.Module):
             wc, bc = _fold_normalizer(s.cond_embed, s.cond_norm.mean, s.cond_norm.std)
             self.w_in = nn.Parameter(torch.cat([wh, wc], 1).t().contiguous())
             self.b_in = nn.Parameter(bh + bc)
-            self.w_c, self.b_c = _transposed(s.cond_mlp[1])
+            hidden = [_transposed(lin) for lin in s.cond_mlp if isinstance(lin, nn.Linear)]
+            self.w_c = [w.data for w, _ in hidden]
+            self.b_c = [b.data for _, b in hidden]
             # condition part of the modulations and of the final layer: one product per tick
             w_mod = torch.cat([s.mod_c.weight, s.out_c.weight], 0)
             self.w_mod = nn.Parameter(w_mod.t().contiguous())
@@ -115,8 +119,9 @@ class FastDiffusionStudent(nn.Module):
 
     def _tick(self, history: Tensor, cond: Tensor) -> Tensor:
         """Per-tick condition terms [B, n_mod + A]."""
-        pre = torch.addmm(self.b_in, torch.cat([history, cond], 1), self.w_in)
-        c = torch.addmm(self.b_c, F.silu(pre), self.w_c)
+        c = torch.addmm(self.b_in, torch.cat([history, cond], 1), self.w_in)
+        for i in range(len(self.w_c)):
+            c = torch.addmm(self.b_c[i], F.silu(c), self.w_c[i])
         return torch.addmm(self.b_mod, F.silu(c), self.w_mod)
 
     def _single(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:

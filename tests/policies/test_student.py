@@ -61,6 +61,25 @@ def test_final_layer_sees_the_condition():
     assert not torch.allclose(a, b)
 
 
+def test_deeper_condition_encoder_matches_its_fast_form():
+    """``cond_depth`` adds SiLU + linear layers to the condition path, in the eager student
+    and in student.ts alike; depth 1 keeps the old parameter names (old checkpoints load)."""
+    assert "cond_mlp.1.weight" in _student().state_dict()
+    s = _student(name="default", cond_depth=3)
+    assert [k for k in s.state_dict() if k.startswith("cond_mlp")] == [
+        f"cond_mlp.{i}.{p}" for i in (1, 3, 5) for p in ("weight", "bias")
+    ]
+    ts = _script_roundtrip(fast_student(s, 2))
+    g = torch.Generator().manual_seed(2)
+    with torch.no_grad():
+        for b in (1, 3):
+            h, c = torch.randn(b, 750, generator=g), torch.randn(b, 64, generator=g)
+            n = torch.zeros(b, 23)
+            assert (ts(h, c, n) - s.sample(h, c, n, 2)).abs().max() <= 1e-5
+            shallow = _student(name="default")
+            assert (shallow.sample(h, c, n, 2) - s.sample(h, c, n, 2)).abs().max() > 1e-3
+
+
 @pytest.mark.parametrize("kind", ["diffusion", "explicit"])
 @pytest.mark.parametrize("name", ["quick", "default"])
 def test_fast_student_matches_eager_after_save_and_load(kind, name):
