@@ -222,6 +222,11 @@ class StudentConfig(RgdConfig):
     train_timesteps: int = Field(100, ge=2, description="Diffusion training steps.")
     noise_schedule: Literal["cosine", "linear"] = Field("cosine", description="Betas.")
     ddim_steps: int = Field(10, ge=1, description="DDIM steps at run time (manifest).")
+    loss_timesteps: Literal["all", "sampler"] = Field(
+        "all",
+        description="Diffusion steps the x0 loss draws from: all train_timesteps (the paper), "
+        "or only the ddim_steps ones the run-time sampler visits (few-step training).",
+    )
 
     @property
     def cond_dim(self) -> int:

@@ -92,9 +92,15 @@ class DiffusionStudent(nn.Module):
         generator: torch.Generator | None = None,
         weight: Tensor | None = None,
     ) -> Tensor:
-        """DAgger regression on the x0 prediction: ``|| a - a_hat(x_t, t) ||^2``."""
+        """DAgger regression on the x0 prediction: ``|| a - a_hat(x_t, t) ||^2``, ``t`` drawn
+        from all training steps or only the sampler's (``loss_timesteps``)."""
         b = action.shape[0]
-        t = torch.randint(0, self.train_timesteps, (b,), generator=generator).to(action.device)
+        if self.cfg.loss_timesteps == "sampler":
+            ts = ddim_timesteps(self.train_timesteps, self.cfg.ddim_steps)
+            t = ts[torch.randint(0, len(ts), (b,), generator=generator)].to(action.device)
+        else:
+            t = torch.randint(0, self.train_timesteps, (b,), generator=generator)
+            t = t.to(action.device)
         noise = torch.randn(action.shape, generator=generator, device=action.device)
         pred = self.forward(q_sample(action, t, noise, self.ac), t, history, cond)
         err = (pred - action).pow(2).mean(-1)

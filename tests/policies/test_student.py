@@ -166,3 +166,22 @@ def test_student_fits_a_fixed_action_map(cls):
     s = cls(StudentConfig(width=128, depth=2, cond_width=128, freq_dim=32))
     before, after = _fit(s, 200)
     assert before > 0.5 and after < 0.05, (before, after)
+
+
+@pytest.mark.parametrize(("which", "want"), [("sampler", {0, 99}), ("all", set(range(100)))])
+def test_loss_draws_steps_from_all_or_the_samplers(which, want):
+    """Few-step training: with ``loss_timesteps=sampler`` the x0 loss only sees the steps
+    2-step DDIM visits (99 and 0 of 100); by default every training step."""
+    s = _student(name="default", ddim_steps=2, loss_timesteps=which)
+    seen: set[int] = set()
+    denoise = s.denoise
+
+    def recording(x_t, t, c):
+        seen.update(t.tolist())
+        return denoise(x_t, t, c)
+
+    s.denoise = recording
+    g = torch.Generator().manual_seed(0)
+    a, h, c = torch.randn(4096, 23), torch.randn(4096, 750), torch.randn(4096, 64)
+    assert torch.isfinite(s.loss(a, h, c, generator=g))
+    assert seen == want
