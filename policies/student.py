@@ -2,9 +2,9 @@
 
 ``DiffusionStudent``: an MLP backbone (``depth`` x ``width``, the paper's 4 x 256) denoises a
 noisy action; the condition (the 750-value history and the 64-value latent, or the 69-value
-reference targets for the explicit baseline), embedded by a projection and ``cond_depth``
-SiLU + linear layers, and the diffusion step enter every layer by AdaLN, and the final layer
-sees the condition again. It predicts ``x0`` (the action) and is
+reference targets for the explicit baseline) passes through a projection and ``cond_depth``
+SiLU + linear layers; it and the diffusion step enter every layer by AdaLN, and the final
+layer sees the condition again. It predicts ``x0`` (the action) and is
 sampled with deterministic DDIM. Modulations are split into a condition part and a step part,
 ``mod = A(silu(c)) + B(silu(e(t)))``, so at run time the condition part is computed once per
 control tick and the step part is a table (``policies.student_fast``).

@@ -69,15 +69,15 @@ def test_deeper_condition_encoder_matches_its_fast_form():
     assert [k for k in s.state_dict() if k.startswith("cond_mlp")] == [
         f"cond_mlp.{i}.{p}" for i in (1, 3, 5) for p in ("weight", "bias")
     ]
-    ts = _script_roundtrip(fast_student(s, 2))
+    ts, shallow = _script_roundtrip(fast_student(s, 2)), _student(name="default")
     g = torch.Generator().manual_seed(2)
     with torch.no_grad():
         for b in (1, 3):
             h, c = torch.randn(b, 750, generator=g), torch.randn(b, 64, generator=g)
             n = torch.zeros(b, 23)
-            assert (ts(h, c, n) - s.sample(h, c, n, 2)).abs().max() <= 1e-5
-            shallow = _student(name="default")
-            assert (shallow.sample(h, c, n, 2) - s.sample(h, c, n, 2)).abs().max() > 1e-3
+            want = s.sample(h, c, n, 2)
+            assert (ts(h, c, n) - want).abs().max() <= 1e-5
+            assert (shallow.sample(h, c, n, 2) - want).abs().max() > 1e-3
 
 
 @pytest.mark.parametrize("kind", ["diffusion", "explicit"])
