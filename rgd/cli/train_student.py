@@ -175,6 +175,11 @@ def student_cmd(
         f" (probe action MSE {num(first, 'loss/probe_action_mse_initial', '.4f')} untrained); "
         f"run: {res['run_dir']}; artifact: {res['artifact']}"
     )
+    if res["changed_sources"] and res["artifact"]:
+        typer.echo(
+            f"note: policies/ changed during training ({', '.join(res['changed_sources'])}): "
+            "the artifact was exported in a fresh process, from the code now on disk"
+        )
 
 
 @train_app.command("export-student")

@@ -156,3 +156,30 @@ def test_tracking_results_go_into_the_manifest_and_another_students_are_refused(
     (tmp_path / "junk.json").write_text("{}")
     with pytest.raises(ExportError, match="junk.json: not an `rgd eval tracking --json`"):
         export_student(out, out=tmp_path / "art3", tracking=[tmp_path / "junk.json"])
+
+
+def test_a_run_whose_scripted_sources_changed_is_exported_in_a_fresh_process(
+    trained, student_data, autoencoder_run, teacher_file, tmp_path, monkeypatch
+):
+    """TorchScript reads ``policies/`` from disk at export, at the line numbers imported at
+    the start: after an edit mid-run the export goes to a new interpreter, and says so."""
+    import train.student.export as export_mod
+    import train.student.runner as runner
+    from train.student.fresh_export import changed_sources, policy_source_stamps
+
+    now = policy_source_stamps()
+    assert changed_sources(now) == []
+    edited = {**now, "student_fast.py": (0, 0), "gone.py": (1, 1)}
+    assert changed_sources(edited) == ["gone.py", "student_fast.py"]
+
+    def in_this_process(*a, **k):
+        raise AssertionError("exported from the stale in-process code")
+
+    monkeypatch.setattr(export_mod, "export_student", in_this_process)
+    monkeypatch.setattr(runner, "policy_source_stamps", lambda: edited)
+    cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "run",
+                               iterations=1)  # fmt: skip
+    res = run_train_student(cfg)
+    assert res["changed_sources"] == ["gone.py", "student_fast.py"]
+    art = load_artifact(res["artifact"], load_generator=False)
+    assert art.manifest.training_config["iteration"] == 1

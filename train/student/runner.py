@@ -33,6 +33,11 @@ from train.student.dagger import (
     imitation_loss,
     update,
 )
+from train.student.fresh_export import (
+    changed_sources,
+    export_in_fresh_process,
+    policy_source_stamps,
+)
 from train.student.latents import (
     IdleLatents,
     LatentError,
@@ -326,6 +331,7 @@ def run_train_student(
     cfg: StudentTrainConfig, resume: bool = False, progress: Progress | None = None
 ) -> dict:
     """Train (or continue) a student and export it; returns a summary."""
+    stamps = policy_source_stamps()
     trainer = StudentTrainer(cfg, resume)
     row: dict = {}
     status, artifact, first = "finished", None, _first_row(trainer.run_dir) if resume else None
@@ -346,14 +352,23 @@ def run_train_student(
         final = trainer.finish() if status == "finished" else None
     finally:
         trainer.close()
+    changed = changed_sources(stamps)
     if final is not None and cfg.export:
-        from train.student.export import export_student
-
-        artifact = export_student(trainer.run_dir)
+        artifact = _export(trainer.run_dir, changed)
     return {"status": status, "iteration": trainer.iteration, "run_dir": str(trainer.run_dir),
             "student": str(final) if final else None,
             "artifact": str(artifact) if artifact else None, "first": first or {},
-            "last": row}  # fmt: skip
+            "last": row, "changed_sources": changed}  # fmt: skip
+
+
+def _export(run_dir: Path, changed: list[str]) -> Path:
+    """In this process, unless ``policies/`` changed since the run began (see
+    ``fresh_export``)."""
+    if changed:
+        return export_in_fresh_process(run_dir)
+    from train.student.export import export_student
+
+    return export_student(run_dir)
 
 
 __all__ = ["StudentTrainer", "TrainingStopped", "run_train_student", "student_env_config"]
