@@ -86,3 +86,19 @@ def test_a_resume_reads_teacher_and_data_from_the_run_a_new_run_needs_them(tmp_p
         _config("quick", tmp_path / "new", False, {})
     assert "missing --teacher and --data" in capsys.readouterr().err
     assert not (tmp_path / "new").exists()
+
+
+def test_the_default_preset_is_the_shipped_students_recipe():
+    """``rgd train student`` with no ``--set`` trains what artifacts/default ships (net and
+    DAgger), apart from the machine's thread count."""
+    from pathlib import Path
+
+    from rgd.config import preset
+
+    manifest = Path(__file__).resolve().parents[2] / "artifacts/default/manifest.json"
+    shipped = json.loads(manifest.read_text())
+    tc = shipped["training_config"]["student"]
+    cfg = preset("train.student", "default")
+    assert cfg.net.model_dump() == {**cfg.net.model_dump(), **tc["net"]}
+    assert cfg.dagger.model_dump() == tc["dagger"]
+    assert (cfg.iterations, cfg.num_envs) == (tc["iterations"], tc["num_envs"])

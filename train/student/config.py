@@ -189,7 +189,11 @@ def _quick() -> StudentTrainConfig:
 
 @register_preset("train.student", "default")
 def _default() -> StudentTrainConfig:
-    return StudentTrainConfig(out="runs/student", dagger=DaggerConfig(settle_s=SETTLE_S))
+    """The shipped student's recipe (artifacts/default): 2 DDIM steps, trained and run, track
+    as well as 10 with commands half as jerky (docs/results.md, 2a-jerk)."""
+    return StudentTrainConfig(
+        out="runs/student", net=StudentConfig(ddim_steps=2), dagger=DaggerConfig(settle_s=SETTLE_S)
+    )
 
 
 @register_preset("train.student", "paper")
