@@ -96,6 +96,7 @@ def ablations_cmd(
     data: Annotated[str | None, typer.Option(help=_A("data"))] = None,
     split: Annotated[str | None, typer.Option(help=_A("split"))] = None,
     clips: Annotated[int | None, typer.Option(help=_A("clips"))] = None,
+    start: Annotated[str | None, typer.Option(help=_A("start"))] = None,
     heldout: Annotated[
         str | None, typer.Option("--heldout", help="Comma-separated held-out families.")
     ] = None,
@@ -128,7 +129,7 @@ def ablations_cmd(
 
     fams = parse_families(heldout) if heldout else None
     over = {"diffusion_artifacts": diffusion_artifacts, "mlp_artifacts": mlp_artifacts,
-            "data": data, "split": split, "clips": clips, "heldout_families": fams,
+            "data": data, "split": split, "clips": clips, "start": start, "heldout_families": fams,
             "heldout_split": heldout_split,
             "ddim_steps": _ints(ddim_steps), "experts": _ints(experts), "cas": cas,
             "latency_iters": latency_iters,

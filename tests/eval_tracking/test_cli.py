@@ -140,6 +140,28 @@ def test_stand_start_in_process_begins_at_home_with_the_reference_moved_there(
         EvalTrackingConfig(start="stand", through_lcm=True)
 
 
+def test_ablations_track_from_standing_as_eval_tracking_does(quick_artifacts, eval_data):
+    """``rgd eval ablations --start stand`` scores each clip as ``rgd eval tracking --start
+    stand`` does, not as the clip-start default."""
+    import train.compare.config  # noqa: F401  (registers the presets)
+    from policies.artifact import load_artifact
+    from rgd.config import preset
+    from train.compare.ablations import _track
+    from train.eval_tracking.config import EvalTrackingConfig
+    from train.eval_tracking.runner import run_eval_tracking
+
+    art = load_artifact(quick_artifacts)
+    want = run_eval_tracking(
+        EvalTrackingConfig(artifacts=quick_artifacts, data=str(eval_data), start="stand")
+    )
+    rows = {}
+    for start in ("stand", "clip"):
+        cfg = preset("eval.ablations", "quick", data=str(eval_data), start=start)
+        rows[start] = [r["e_mpkpe"] for r in _track(art, str(eval_data), cfg)["per_clip"]]
+    np.testing.assert_allclose(rows["stand"], [r["e_mpkpe"] for r in want["per_clip"]])
+    assert not np.allclose(rows["clip"], rows["stand"])
+
+
 def test_sim_seed_changes_the_latency_draws_not_the_motion(quick_artifacts, eval_data):
     """``sim_seed``: other latency draws in-process (the robot's path changes), the same
     generated motion (the reference it is measured against stays); default: ``seed``."""

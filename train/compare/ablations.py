@@ -68,7 +68,7 @@ def _track(
 
     split, clips = (split, None) if split else (cfg.split, cfg.clips)
     tc = EvalTrackingConfig(artifacts=str(art.path), data=data, split=split, families=families,
-                            clips=clips, seed=cfg.seed)  # fmt: skip
+                            clips=clips, seed=cfg.seed, start=cfg.start)  # fmt: skip
     lib, motions = tracked_clips(data, split, clips, families)
     records = run_inprocess(art, lib, motions, tc, data, steps=steps)
     clips = [record_metrics(lib.names[c], records[c]) for c in range(lib.num_clips)]
@@ -367,7 +367,11 @@ def student_markdown(res: dict, names: dict[str, str]) -> str:
 
 def markdown(res: dict) -> str:
     names = {"diffusion": "Diffusion student", "mlp": "MLP student"}
-    parts = ["**Student (Table 4, left)**", student_markdown(res, names)]
+    stand = res.get("config", {}).get("start") == "stand"
+    title = "**Student (Table 4, left)" + (
+        ", every motion from standing at home**" if stand else "**"
+    )
+    parts = [title, student_markdown(res, names)]
     gen_rows = []
     for k, g in res["generalization"].items():
         s, h = g["seen"], g["heldout"]

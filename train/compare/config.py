@@ -73,6 +73,11 @@ class EvalAblationsConfig(RgdConfig):
     data: str | None = Field(None, description="Data folder (quick: a tiny one made here).")
     split: str = Field("test", description="Split the students are evaluated on.")
     clips: int | None = Field(None, ge=1, description="Evaluate at most this many clips.")
+    start: Literal["clip", "stand"] = Field(
+        "clip",
+        description="Where each tracked motion starts: the clip's first frame, or standing "
+        "still at home, as every motion starts under rgd serve (rgd eval tracking --start).",
+    )
     heldout_families: tuple[str, ...] = Field(
         ("backflip", "kung_fu", "dance_sway", "spin"),
         description="Families counted as held out (the generator and student must have been "
