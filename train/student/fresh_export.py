@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import policies
+from policies.export import ExportError
 
 Stamps = dict[str, tuple[int, int]]
 
@@ -35,7 +36,7 @@ def export_in_fresh_process(run_dir: Path) -> Path:
     cmd = [sys.executable, "-m", "rgd.cli", "train", "export-student", "--run", str(run_dir)]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode != 0:
-        raise RuntimeError(
+        raise ExportError(
             f"export of {run_dir} in a fresh process failed (rc {done.returncode}); "
             f"student.pt is kept; retry with: rgd train export-student --run {run_dir}\n"
             f"{done.stderr[-2000:]}"
