@@ -159,7 +159,7 @@ def test_tracking_results_go_into_the_manifest_and_another_students_are_refused(
 
 
 def test_a_run_whose_scripted_sources_changed_is_exported_in_a_fresh_process(
-    trained, student_data, autoencoder_run, teacher_file, tmp_path, monkeypatch
+    student_data, autoencoder_run, teacher_file, tmp_path, monkeypatch
 ):
     """TorchScript reads ``policies/`` from disk at export, at the line numbers imported at
     the start: after an edit mid-run the export goes to a new interpreter, and says so."""

@@ -22,7 +22,8 @@ Stamps = dict[str, tuple[int, int]]
 def policy_source_stamps() -> Stamps:
     """(mtime in ns, size) of each module of ``policies/``, the code TorchScript compiles."""
     root = Path(policies.__file__).parent
-    return {p.name: (p.stat().st_mtime_ns, p.stat().st_size) for p in sorted(root.glob("*.py"))}
+    stats = {p.name: p.stat() for p in sorted(root.glob("*.py"))}
+    return {name: (st.st_mtime_ns, st.st_size) for name, st in stats.items()}
 
 
 def changed_sources(before: Stamps) -> list[str]:
