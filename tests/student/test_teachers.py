@@ -144,3 +144,12 @@ def test_held_out_record_follows_the_labelling_teacher(teacher_file, tmp_path):
     assert families_unseen_by_labellers(main, {}) == ["squat", "wave"]
     assert families_unseen_by_labellers(main, {"squat": saw}) == ["wave"]
     assert families_unseen_by_labellers(main, {"squat": blind, "wave": saw}) == ["squat"]
+
+
+def test_a_teacher_given_as_a_run_folder_is_hashed_by_the_file_it_loads(teacher_file):
+    """``--teacher RUN`` loads the folder's ``teacher.pt``; its hash is that file's, not an
+    error on the folder."""
+    from policies.manifest import sha256_file
+
+    folder = str(teacher_file.parent)
+    assert teacher_files_sha256(folder, {}) == {folder: sha256_file(teacher_file)}

@@ -89,8 +89,10 @@ class LabelTeachers:
 
 
 def teacher_files_sha256(main: str, family_teachers: dict[str, str]) -> dict[str, str]:
-    """Each labelling teacher file's sha256, by path: what a resumed run must still read."""
-    return {p: sha256_file(p) for p in sorted({main, *family_teachers.values()})}
+    """Each labelling teacher's sha256, by the path given (a run folder's by the file it
+    resolves to, as ``load_teacher`` does): what a resumed run must still read."""
+    paths = sorted({main, *family_teachers.values()})
+    return {p: sha256_file(ck.teacher_file(p)) for p in paths}
 
 
 def check_teachers_unchanged(recorded: dict[str, str], now: dict[str, str], run: str) -> None:

@@ -62,7 +62,9 @@ def load(ckpt_dir: Path, rank: int) -> tuple[dict, dict]:
     return shared, mine
 
 
-def _teacher_file(path: str | Path) -> Path:
+def teacher_file(path: str | Path) -> Path:
+    """The file a ``--teacher`` path names: itself, or a run folder's ``teacher.pt``, else its
+    newest checkpoint."""
     p = Path(path)
     if p.is_dir():
         info = latest(p / "checkpoints")
@@ -81,7 +83,7 @@ def load_teacher(path: str | Path):
     from policies.config import TeacherConfig
     from policies.teacher import TeacherActorCritic
 
-    file = _teacher_file(path)
+    file = teacher_file(path)
     blob = torch.load(file, weights_only=False)
     if "state_dict" in blob:  # teacher.pt
         net, state, env = blob["net"], blob["state_dict"], blob.get("env")
@@ -100,6 +102,6 @@ def load_teacher(path: str | Path):
 
 def teacher_excluded_families(path: str | Path) -> list[str]:
     """The motion families the teacher was trained without (``exclude_families``)."""
-    blob = torch.load(_teacher_file(path), weights_only=False)
+    blob = torch.load(teacher_file(path), weights_only=False)
     own = blob if "state_dict" in blob else blob["config"]
     return list(own.get("exclude_families", []))
