@@ -1,12 +1,14 @@
 """The shipped teacher, ``artifacts/teacher``: the PPO teacher a student is retrained from
 without first running PPO. It loads as ``--teacher`` takes it, tracks constructed clips to
-their end on rgd sim's physics (2 ms, 500 Hz PD, 18-30 ms delay), and DAgger trains and
-exports a student from it."""
+their end on rgd sim's physics (2 ms, 500 Hz PD, 18-30 ms delay), and DAgger learns its
+actions."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+
+import torch
 
 from tests.envs.motions import squat, standing, wave, write_dataset
 from tests.student.conftest import quick_student_config
@@ -29,8 +31,6 @@ def test_the_shipped_teacher_tracks_a_stand_a_squat_and_a_wave_on_the_sim_physic
 
 def test_its_recorded_scores_are_those_of_the_network_shipped():
     best = json.loads((SHIPPED / "best.json").read_text())
-    import torch
-
     blob = torch.load(SHIPPED / "teacher.pt", weights_only=False)
     assert blob["iteration"] == best["iteration"]
     assert blob["exclude_families"] == []
