@@ -220,3 +220,51 @@ def test_a_data_folder_without_the_evaluation_split_is_refused_naming_it(dataset
     # the default pick is on val: a folder without one says so instead of skipping the pick
     with pytest.raises(MotionFileError, match="no split 'holdout' .*lists test, train, val"):
         TeacherTrainer(quick_config(dataset, tmp_path, eval_split="holdout"), Dist())
+
+
+def test_batch_schedule_grows_the_envs_from_the_best_networks_and_resumes(dataset, tmp_path):
+    from train.teacher.checkpoint import load_teacher
+
+    kw = {"stage1_iters": 4, "stage2_iters": 0, "eval_every": 0, "save_every": 100,
+          "batch_schedule": [[2, 12]]}  # fmt: skip
+    tr = TeacherTrainer(quick_config(dataset, tmp_path, **kw), Dist())
+    steps = tr.cfg.ppo.steps_per_env
+    assert tr.env.n == 8 and not tr.maybe_grow_batch()
+    tr.iterate()
+    assert tr.keep_best({"clips": 4, "success": 0.5, "tracked": 0.5})
+    best, _ = load_teacher(tmp_path / "best_teacher.pt")
+    row = tr.iterate()
+    assert row["batch/num_envs"] == 8 and tr.ppo.opt.state_dict()["state"] != {}
+    assert tr.maybe_grow_batch()  # iteration 2: 12 envs, from iteration 1's networks
+    assert tr.env.n == 12 and tr.buf.r.obs.shape[1] == 12
+    for k, v in best.state_dict().items():
+        assert torch.equal(tr.policy.state_dict()[k], v), k
+    assert tr.ppo.opt.state_dict()["state"] == {}
+    row = tr.iterate()
+    assert row["batch/num_envs"] == 12
+    assert row["perf/env_steps"] == (2 * 8 + 12) * steps
+    assert not tr.maybe_grow_batch()
+    tr.save()
+    tr.close()
+
+    resumed = TeacherTrainer(quick_config(dataset, tmp_path, **kw), Dist(), resume=True)
+    assert resumed.iteration == 3 and resumed.env.n == 12 and not resumed.maybe_grow_batch()
+    assert resumed.iterate()["perf/env_steps"] == (2 * 8 + 2 * 12) * steps
+    resumed.close()
+
+
+def test_run_train_teacher_follows_the_batch_schedule(dataset, tmp_path):
+    kw = {"stage1_iters": 3, "stage2_iters": 0, "eval_every": 1, "save_every": 100,
+          "batch_schedule": [[1, 10], [2, 12]]}  # fmt: skip
+    run_train_teacher(quick_config(dataset, tmp_path, **kw))
+    rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").open()]
+    assert [r["batch/num_envs"] for r in rows] == [8, 10, 12]
+
+
+@pytest.mark.parametrize(
+    "schedule, match",
+    [([[5, 16], [5, 32]], "ascend"), ([[0, 16]], "ascend"), ([[5, 9000]], r"\[1, 8192\]")],
+)
+def test_a_bad_batch_schedule_is_refused(dataset, tmp_path, schedule, match):
+    with pytest.raises(ValueError, match=match):
+        quick_config(dataset, tmp_path, batch_schedule=schedule)

@@ -41,3 +41,17 @@ def test_cli_under_torchrun(dataset, tmp_path):
     assert len(rows) == 3  # rank 0 logs once per iteration
     assert (out / "checkpoints" / "ckpt_000003.rank1.pt").is_file()
     assert (out / "teacher.pt").is_file()
+
+
+@pytest.mark.slow
+def test_batch_schedule_under_torchrun(dataset, tmp_path):
+    # each rank grows its envs at the same iteration, from the best networks rank 0 wrote
+    out = tmp_path / "run"
+    r = _torchrun("-m", "rgd.cli", "train", "teacher", "--data", str(dataset), "--preset",
+                  "quick", "--out", str(out), "--quiet", "--stage1-iters", "3",
+                  "--stage2-iters", "0", "--set", "eval_every=1",
+                  "--set", "batch_schedule=[[2, 12]]")  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    rows = [json.loads(x) for x in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [row["batch/num_envs"] for row in rows] == [8, 8, 12]
+    assert rows[-1]["perf/env_steps"] == 2 * (8 + 8 + 12) * 16  # ranks x envs x steps

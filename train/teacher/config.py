@@ -146,10 +146,31 @@ class TeacherTrainConfig(RgdConfig):
         "observation normalization) starts this run; the optimizer, curricula, CAS and stages "
         "start fresh (a warm start with other settings, unlike --resume).",
     )
+    batch_schedule: tuple[tuple[int, int], ...] = Field(
+        (),
+        description="Environments per rank that grow during the run: [[ITERATION, NUM_ENVS], "
+        "...], iterations ascending from 1. From ITERATION on, NUM_ENVS envs per rank, started "
+        "as a warm start in place: this run's best_teacher.pt (batch_from_best) with a fresh "
+        "optimizer, CAS and curricula, what the chain of --init-from runs T24r -> B8 -> B16 "
+        "did in three commands. Empty: env.num_envs throughout.",
+    )
+    batch_from_best: bool = Field(
+        True,
+        description="At each batch_schedule step, continue from best_teacher.pt (the best "
+        "held-out evaluation so far), not from the last networks.",
+    )
 
     @property
     def total_iters(self) -> int:
         return self.stage1_iters + self.stage2_iters
+
+    def num_envs_at(self, iteration: int) -> int:
+        """Environments per rank of the iteration after ``iteration`` (``batch_schedule``)."""
+        n = self.env.num_envs
+        for at, envs in self.batch_schedule:
+            if iteration >= at:
+                n = envs
+        return n
 
     @model_validator(mode="after")
     def _check(self):
@@ -157,6 +178,12 @@ class TeacherTrainConfig(RgdConfig):
             raise ValueError("net.proprio_history must equal env.proprio_history")
         if self.net.critic_extra_dim != CRITIC_EXTRA_DIM:
             raise ValueError(f"net.critic_extra_dim must be {CRITIC_EXTRA_DIM}")
+        its = [at for at, _ in self.batch_schedule]
+        if its and (its[0] < 1 or any(b <= a for a, b in zip(its, its[1:], strict=False))):
+            raise ValueError(f"batch_schedule: iterations {its} must ascend from 1")
+        bad = [n for _, n in self.batch_schedule if not 1 <= n <= 8192]
+        if bad:
+            raise ValueError(f"batch_schedule: env counts {bad} must be in [1, 8192]")
         return self
 
 

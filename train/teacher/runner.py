@@ -9,6 +9,11 @@ evaluations), ``tb/`` (the same as TensorBoard scalars), ``checkpoints/`` and
 ``teacher.pt`` (the final networks), and ``best_teacher.pt`` with ``best.json`` (the networks
 of the evaluation with the highest held-out success so far); with ``keep_evaluated``,
 ``evaluated/teacher_<it>.pt`` (the networks of every evaluation).
+
+``batch_schedule`` grows the samples per update during the run: at each of its iterations the
+run continues from its best networks with more environments, a fresh optimizer, CAS and
+curricula, as a new ``--init-from`` run would (small updates first, then larger ones: the
+order that trained the best teachers here, in one command).
 """
 
 from __future__ import annotations
@@ -93,6 +98,7 @@ class TeacherTrainer:
         self.ppo = PPO(self.policy, cfg.ppo, dist, cfg.seed)
         torch.manual_seed(cfg.seed + 1 + dist.rank)  # action noise differs per rank
         self.iteration, self.stage, self.kept = 0, "all", list(self.lib_all.names)
+        self.env_steps = 0  # summed over the ranks; per iteration it grows with batch_schedule
         self.last_ckpt: Path | None = None
         if resume and ck.latest(self.ckpt_dir) is not None:
             self._load()
@@ -105,8 +111,7 @@ class TeacherTrainer:
             else:
                 self._warm_normalizer()
         self.ppo.bound_std()  # a warm start's learnt std may be above ppo.max_std
-        e = self.env
-        self.buf = RolloutBuffer(cfg.ppo.steps_per_env, e.n, e.obs_dim, e.critic_dim, 23)
+        self._new_buffer()
         self.writer = None
         if dist.main:
             from torch.utils.tensorboard import SummaryWriter
@@ -116,6 +121,27 @@ class TeacherTrainer:
             if not resume:  # a new run in an old folder does not compete with its best
                 for name in (BEST, BEST_TEACHER):
                     (self.run_dir / name).unlink(missing_ok=True)
+
+    def _new_buffer(self) -> None:
+        e = self.env
+        self.buf = RolloutBuffer(self.cfg.ppo.steps_per_env, e.n, e.obs_dim, e.critic_dim, 23)
+
+    def maybe_grow_batch(self) -> bool:
+        """At a ``batch_schedule`` step: the new env count, started as ``--init-from`` starts a
+        run (the best networks so far, a fresh optimizer, CAS and curricula), in place."""
+        n = self.cfg.num_envs_at(self.iteration)
+        if n == self.env.n:
+            return False
+        self.dist.barrier()  # rank 0 may have just written best_teacher.pt
+        best = self.run_dir / BEST_TEACHER
+        if self.cfg.batch_from_best and best.is_file():
+            self._init_from(str(best))
+        self.env_cfg = self.env_cfg.model_copy(update={"num_envs": n})
+        self._rebuild_env()
+        self.ppo = PPO(self.policy, self.cfg.ppo, self.dist, self.cfg.seed + self.iteration)
+        self.ppo.bound_std()
+        self._new_buffer()
+        return True
 
     def _eval_library(self) -> MotionLibrary | None:
         if self.cfg.eval_every <= 0:
@@ -244,7 +270,9 @@ class TeacherTrainer:
         out.update({f"clips/{k}": v for k, v in env.clips.stats().items()})
         out["perf/env_steps_per_s"] = steps_sum  # rollout: physics, PD, rewards, obs, policy
         out["perf/iter_steps_per_s"] = n_steps * self.dist.world / t_iter  # with the update
-        out["perf/env_steps"] = self.iteration * n_steps * self.dist.world
+        self.env_steps += n_steps * self.dist.world
+        out["perf/env_steps"] = self.env_steps
+        out["batch/num_envs"] = env.n
         return out
 
     # ------------------------------------------------------------------ stages
@@ -315,6 +343,7 @@ class TeacherTrainer:
         if self.dist.main:
             shared = {"iteration": it, "stage": self.stage, "kept": self.kept,
                       "policy": self.policy.state_dict(), "ppo": self.ppo.state_dict(),
+                      "env_steps": self.env_steps,
                       "config": self.cfg.model_dump(mode="json")}  # fmt: skip
             self.last_ckpt = ck.save_shared(
                 self.ckpt_dir, it, shared, self.dist.world, self.cfg.keep_checkpoints
@@ -326,8 +355,13 @@ class TeacherTrainer:
         self.iteration, self.stage, self.kept = shared["iteration"], shared["stage"], shared["kept"]
         self.policy.load_state_dict(shared["policy"])
         self.ppo.load_state_dict(shared["ppo"])
+        self.env_cfg = self.env_cfg.model_copy(
+            update={"num_envs": self.cfg.num_envs_at(self.iteration)}
+        )
         self.env = None  # type: ignore[assignment]
         self._rebuild_env()
+        n_steps = self.env.n * self.cfg.ppo.steps_per_env * self.dist.world
+        self.env_steps = shared.get("env_steps", self.iteration * n_steps)  # older checkpoints
         self.env.load_state_dict(mine["env"])
         torch.set_rng_state(mine["torch_rng"])
         self.last_ckpt = ck.shared_path(self.ckpt_dir, self.iteration)
@@ -392,6 +426,7 @@ def run_train_teacher(
     try:
         with _Stop() as stop:
             while trainer.iteration < cfg.total_iters:
+                trainer.maybe_grow_batch()
                 trainer.maybe_filter()
                 row = trainer.iterate()
                 it = trainer.iteration
