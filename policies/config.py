@@ -218,6 +218,14 @@ class StudentConfig(RgdConfig):
         description="SiLU + linear layers of the condition encoder after its input projection "
         "(1: one, the paper-size student; more gives the state a deeper path to the action).",
     )
+    action_horizon: int = Field(
+        1,
+        ge=1,
+        le=16,
+        description="Ticks of actions the student predicts at once: the one executed and the "
+        "teacher's labels of the next ones along the rollout (diffusion-policy action chunks, "
+        "receding horizon 1: only the first is executed). 1: the action alone.",
+    )
     freq_dim: int = Field(128, ge=8, description="Sinusoidal step-embedding size.")
     train_timesteps: int = Field(100, ge=2, description="Diffusion training steps.")
     noise_schedule: Literal["cosine", "linear"] = Field("cosine", description="Betas.")
@@ -231,6 +239,11 @@ class StudentConfig(RgdConfig):
     @property
     def cond_dim(self) -> int:
         return REFERENCE_DIM if self.kind == "explicit" else LATENT_DIM
+
+    @property
+    def out_dim(self) -> int:
+        """Values the network predicts: ``action_horizon`` actions, the executed one first."""
+        return self.action_dim * self.action_horizon
 
     @model_validator(mode="after")
     def _check(self):

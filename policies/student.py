@@ -10,6 +10,10 @@ sampled with deterministic DDIM. Modulations are split into a condition part and
 control tick and the step part is a table (``policies.student_fast``).
 
 ``MLPStudent``: the plain baseline, ``[history, latent] -> action``.
+
+With ``action_horizon`` H > 1 both predict H actions at once (the loss sees the teacher's
+labels of the next H - 1 ticks too, as diffusion policy predicts action sequences);
+``sample`` returns the first, the one executed, so the run-time contract stays one action.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ class DiffusionStudent(nn.Module):
         self.cfg = cfg
         w, c = cfg.width, cfg.cond_width
         self.width, self.depth, self.action_dim = w, cfg.depth, cfg.action_dim
+        self.out_dim = cfg.out_dim
         self.history_dim, self.cond_dim = cfg.history_dim, cfg.cond_dim
         self.train_timesteps = cfg.train_timesteps
         self.history_norm = Normalizer(cfg.history_dim)
@@ -44,11 +49,11 @@ class DiffusionStudent(nn.Module):
         self.n_mod = (3 * cfg.depth + 2) * w
         self.mod_c = nn.Linear(c, self.n_mod)
         self.mod_t = nn.Linear(c, self.n_mod, bias=False)
-        self.x_in = nn.Linear(cfg.action_dim, w)
+        self.x_in = nn.Linear(cfg.out_dim, w)
         self.layers = nn.ModuleList([nn.Linear(w, w) for _ in range(cfg.depth)])
-        self.out = nn.Linear(w, cfg.action_dim)
-        self.out_c = nn.Linear(c, cfg.action_dim, bias=False)  # the final layer sees c
-        self.out_t = nn.Linear(c, cfg.action_dim, bias=False)
+        self.out = nn.Linear(w, cfg.out_dim)
+        self.out_c = nn.Linear(c, cfg.out_dim, bias=False)  # the final layer sees c
+        self.out_t = nn.Linear(c, cfg.out_dim, bias=False)
         self.register_buffer("ac", alphas_cumprod(cfg.train_timesteps, cfg.noise_schedule))
         for m in (self.mod_c, self.mod_t):
             nn.init.zeros_(m.weight)
@@ -61,7 +66,7 @@ class DiffusionStudent(nn.Module):
         return self.cond_mlp(h)
 
     def denoise(self, x_t: Tensor, t: Tensor, c: Tensor) -> Tensor:
-        """x0 prediction [B, A] for noisy actions at integer steps ``t`` [B] and condition c."""
+        """x0 prediction [B, H * A] for noisy actions at integer steps ``t`` [B] and condition c."""
         sc, st = F.silu(c), F.silu(self.t_embed(t.float()))
         mods = self.mod_c(sc) + self.mod_t(st)
         w = self.width
@@ -93,7 +98,8 @@ class DiffusionStudent(nn.Module):
         weight: Tensor | None = None,
     ) -> Tensor:
         """DAgger regression on the x0 prediction: ``|| a - a_hat(x_t, t) ||^2``, ``t`` drawn
-        from all training steps or only the sampler's (``loss_timesteps``)."""
+        from all training steps or only the sampler's (``loss_timesteps``); ``action`` is
+        [B, H * A], the label chunk."""
         b = action.shape[0]
         if self.cfg.loss_timesteps == "sampler":
             ts = ddim_timesteps(self.train_timesteps, self.cfg.ddim_steps)
@@ -108,11 +114,17 @@ class DiffusionStudent(nn.Module):
 
     @torch.no_grad()
     def sample(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
-        """Deterministic DDIM (eta = 0) from ``noise`` [B, A] in ``steps`` steps."""
+        """The executed action [B, A] of ``sample_chunk``."""
+        return self.sample_chunk(history, cond, noise, steps)[:, : self.action_dim]
+
+    @torch.no_grad()
+    def sample_chunk(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
+        """Deterministic DDIM (eta = 0) in ``steps`` steps from ``noise``: [B, A] for the
+        executed action (the later ones start from zero) or [B, H * A]; [B, H * A] out."""
         c = self.condition(history, cond)
         ts = ddim_timesteps(self.train_timesteps, steps)
         cx, c0 = ddim_x0_coefficients(self.ac, ts)
-        x = noise
+        x = pad_noise(noise, self.out_dim)
         for i in range(len(ts)):
             x0 = self.denoise(x, ts[i].expand(x.shape[0]), c)
             x = cx[i] * x + c0[i] * x0
@@ -132,9 +144,8 @@ class MLPStudent(nn.Module):
         )
         self.history_norm = Normalizer(cfg.history_dim)
         self.cond_norm = Normalizer(cfg.cond_dim)
-        self.net = mlp(
-            cfg.history_dim + cfg.cond_dim, [cfg.width] * cfg.depth, cfg.action_dim, "elu"
-        )
+        self.out_dim = cfg.out_dim
+        self.net = mlp(cfg.history_dim + cfg.cond_dim, [cfg.width] * cfg.depth, cfg.out_dim, "elu")
 
     def forward(self, history: Tensor, cond: Tensor) -> Tensor:
         return self.net(torch.cat([self.history_norm(history), self.cond_norm(cond)], -1))
@@ -152,7 +163,14 @@ class MLPStudent(nn.Module):
 
     @torch.no_grad()
     def sample(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
-        return self.forward(history, cond)
+        return self.forward(history, cond)[:, : self.action_dim]
+
+
+def pad_noise(noise: Tensor, out_dim: int) -> Tensor:
+    """``noise`` for the executed action, zeros (DDIM's default start) for the later ones."""
+    if noise.shape[1] == out_dim:
+        return noise
+    return torch.cat([noise, noise.new_zeros(noise.shape[0], out_dim - noise.shape[1])], 1)
 
 
 def build_student(cfg: StudentConfig) -> nn.Module:

@@ -13,6 +13,8 @@
 Interface of both run-time students (what ``student.ts`` exposes):
 ``forward(history [B, 750], cond [B, C], noise [B, 23]) -> action [B, 23]`` with the
 artifact's DDIM steps, and ``act_steps(history, cond, noise, steps)`` for the ablation.
+A student with an ``action_horizon`` above 1 denoises its whole chunk (the later actions from
+zero noise) and returns the first action: the contract does not change.
 """
 
 import torch
@@ -65,7 +67,7 @@ class FastDiffusionStudent(nn.Module):
             # condition part of the modulations and of the final layer: one product per tick
             w_mod = torch.cat([s.mod_c.weight, s.out_c.weight], 0)
             self.w_mod = nn.Parameter(w_mod.t().contiguous())
-            self.b_mod = nn.Parameter(torch.cat([s.mod_c.bias, torch.zeros(s.action_dim)]))
+            self.b_mod = nn.Parameter(torch.cat([s.mod_c.bias, torch.zeros(s.out_dim)]))
             self.w_x, self.b_x = _transposed(s.x_in)
             # plain lists: TorchScript indexes them without a kernel call
             self.w_layers = [_transposed(lin)[0].data for lin in s.layers]
@@ -73,6 +75,8 @@ class FastDiffusionStudent(nn.Module):
             self.w_out = nn.Parameter(s.out.weight.t().contiguous())
         self.width, self.depth, self.n_mod = s.width, s.depth, s.n_mod
         self.history_dim, self.cond_dim, self.action_dim = s.history_dim, s.cond_dim, s.action_dim
+        self.out_dim = s.out_dim
+        self.x_single = torch.zeros(1, s.out_dim)  # the chunk's start: noise, then zeros
         self.ddim_steps = ddim_steps
         self.n_vec = 3 * s.depth + 2
         steps = sorted({*table_steps, ddim_steps})
@@ -95,7 +99,7 @@ class FastDiffusionStudent(nn.Module):
             self.c0_col[k] = c0
             self.out_scaled[k] = (self.tables[k][:, self.n_mod :] * c0).contiguous()
             self.w_out_scaled[k] = [(self.w_out.data * float(v)).contiguous() for v in c0[:, 0]]
-            bm, bo = torch.zeros(k, self.n_mod), torch.zeros(k, self.action_dim)
+            bm, bo = torch.zeros(k, self.n_mod), torch.zeros(k, self.out_dim)
             self.buf_mod[k], self.buf_out[k] = bm, bo
             self.vecs[k] = list(bm.view(k * self.n_vec, self.width).unbind(0))
             self.outs[k] = list(bo.unbind(0))
@@ -136,6 +140,9 @@ class FastDiffusionStudent(nn.Module):
         vecs, outs, w_outs = self.vecs[steps], self.outs[steps], self.w_out_scaled[steps]
         cx = self.coefs[steps][0]
         x = noise
+        if self.out_dim != self.action_dim:
+            self.x_single[:, : self.action_dim].copy_(noise)
+            x = self.x_single
         j = 0
         for k in range(steps):
             h = torch.addmm(self.b_x, x, self.w_x)
@@ -147,7 +154,7 @@ class FastDiffusionStudent(nn.Module):
             y = F.layer_norm(h, (w,), vecs[j + 1], vecs[j], 1e-6)
             j += 2
             x = torch.addmm(torch.add(outs[k], x, alpha=cx[k]), y, w_outs[k])
-        return x
+        return x if self.out_dim == self.action_dim else x[:, : self.action_dim]
 
     def _batch(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
         w, n_mod = self.width, self.n_mod
@@ -156,6 +163,8 @@ class FastDiffusionStudent(nn.Module):
         mods = allm[:, :, :n_mod].reshape(steps, b, self.n_vec, w)
         cx, c0 = self.coefs[steps][0], self.coefs[steps][1]
         x = noise
+        if self.out_dim != self.action_dim:
+            x = torch.cat([noise, noise.new_zeros(b, self.out_dim - self.action_dim)], 1)
         for k in range(steps):
             m = mods[k]
             h = torch.matmul(x, self.w_x) + self.b_x
@@ -168,7 +177,7 @@ class FastDiffusionStudent(nn.Module):
             y = torch.addcmul(m[:, j], F.layer_norm(h, (w,), None, None, 1e-6), m[:, j + 1])
             x0 = torch.matmul(y, self.w_out) + allm[k, :, n_mod:]
             x = x0 if k == steps - 1 else torch.add(x0 * c0[k], x, alpha=cx[k])
-        return x
+        return x if self.out_dim == self.action_dim else x[:, : self.action_dim]
 
     def _run(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
         if steps not in self.tables:
@@ -207,7 +216,7 @@ class FastMLPStudent(nn.Module):
         self.ddim_steps = 1
 
     def forward(self, history: Tensor, latent: Tensor, noise: Tensor) -> Tensor:
-        return self.net(torch.cat([history, latent], 1))
+        return self.net(torch.cat([history, latent], 1))[:, : self.action_dim]
 
     @torch.jit.export
     def act_steps(self, history: Tensor, latent: Tensor, noise: Tensor, steps: int) -> Tensor:

@@ -185,3 +185,29 @@ def test_loss_draws_steps_from_all_or_the_samplers(which, want):
     a, h, c = torch.randn(4096, 23), torch.randn(4096, 750), torch.randn(4096, 64)
     assert torch.isfinite(s.loss(a, h, c, generator=g))
     assert seen == want
+
+
+@pytest.mark.parametrize("kind", ["diffusion", "mlp"])
+def test_an_action_chunk_student_runs_its_first_action_the_same_eager_and_scripted(kind):
+    """``action_horizon`` 3: the network predicts 69 values, the run-time form returns the
+    first 23 (the contract stays one action), equal to the eager chunk's head in both the
+    single-sample and the batched path, the later actions starting from zero noise."""
+    s = _student(kind, "default", action_horizon=3)
+    assert s.out_dim == 69
+    ts = _script_roundtrip(fast_student(s, 2))
+    g = torch.Generator().manual_seed(3)
+    with torch.no_grad():
+        for b in (1, 4):
+            h, c = torch.randn(b, 750, generator=g), torch.randn(b, 64, generator=g)
+            n = torch.randn(b, 23, generator=g) if kind == "diffusion" else torch.zeros(b, 23)
+            out = ts(h, c, n)
+            assert out.shape == (b, 23)
+            if kind == "diffusion":
+                chunk = s.sample_chunk(h, c, torch.cat([n, torch.zeros(b, 46)], 1), 2)
+                assert chunk.shape == (b, 69)
+            else:
+                chunk = s(h, c)
+            assert (out - chunk[:, :23]).abs().max() <= 1e-5
+            assert (s.sample(h, c, n, 2) - out).abs().max() <= 1e-5
+    loss = s.train().loss(torch.randn(4, 69), torch.randn(4, 750), torch.randn(4, 64))
+    assert torch.isfinite(loss)

@@ -124,3 +124,23 @@ def test_family_weights_must_name_the_students_families(
     env = json.loads((tmp_path / "run" / "env.json").read_text())
     assert env["clip_family_weights"] == {"squat": 2.0}
     assert env["termination"]["schedule"] == "fixed"  # the student's env, not the teacher's
+
+
+def test_an_action_chunk_student_learns_through_the_same_loop(student_data, autoencoder_run,
+                                                               teacher_file, tmp_path):  # fmt: skip
+    from train.student.runner import StudentTrainer
+
+    cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "c",
+                               iterations=4, export=False,
+                               net={"action_horizon": 3, "width": 64, "depth": 2,
+                                    "cond_width": 64, "freq_dim": 32})  # fmt: skip
+    run_train_student(cfg)
+    rows = _rows(tmp_path / "c")
+    assert rows[-1]["loss/probe_action_mse"] < 0.5 * rows[0]["loss/probe_action_mse_initial"]
+    # the last two steps' samples wait for their next labels
+    n = cfg.num_envs
+    assert rows[-1]["buffer/size"] == cfg.iterations * cfg.dagger.steps_per_env * n - 2 * n
+    tr = StudentTrainer(cfg.model_copy(update={"out": str(tmp_path / "d")}))
+    tr.iterate()
+    assert tr.buffer.label.shape[1] == 69
+    tr.close()

@@ -17,8 +17,10 @@ Each control step, for all N envs at once:
 4. each env executes the teacher's targets with probability beta, else the student's.
 
 Every visited state is stored with its label in ``ReplayBuffer`` (a ring: the oldest go
-first once it is full); ``update`` minimizes the student's own loss (x0 regression for the
-diffusion students, MSE for the MLP) on uniform mini-batches of it.
+first once it is full); a student with an ``action_horizon`` H > 1 gets the teacher's labels
+of that state and the next H - 1 states its env visits (``ChunkLabels``). ``update``
+minimizes the student's own loss (x0 regression for the diffusion students, MSE for the MLP)
+on uniform mini-batches of it.
 """
 
 from __future__ import annotations
@@ -45,13 +47,14 @@ class NonFiniteRollout(RuntimeError):
 
 
 class ReplayBuffer:
-    """Aggregated (history, condition, label) samples, at most ``capacity``, FIFO."""
+    """Aggregated (history, condition, label) samples, at most ``capacity``, FIFO; a label is
+    ``horizon`` actions, the one of the sample's own state first."""
 
-    def __init__(self, capacity: int, cond_dim: int):
+    def __init__(self, capacity: int, cond_dim: int, horizon: int = 1):
         self.capacity, self.cond_dim = capacity, cond_dim
         self.history = np.zeros((capacity, HISTORY_DIM), np.float32)
         self.cond = np.zeros((capacity, cond_dim), np.float32)
-        self.label = np.zeros((capacity, ACTION_DIM), np.float32)
+        self.label = np.zeros((capacity, ACTION_DIM * horizon), np.float32)
         self.size = 0
         self.head = 0
         self.added = 0
@@ -88,6 +91,33 @@ class ReplayBuffer:
         n = len(st["label"])
         self.history[:n], self.cond[:n], self.label[:n] = st["history"], st["cond"], st["label"]
         self.size, self.head, self.added = n, int(st["head"]), int(st["added"])
+
+
+class ChunkLabels:
+    """Holds each step's samples until the teacher has labelled the next ``horizon - 1``
+    states of the same envs; an env whose episode ends first repeats its episode's last label
+    (the robot is reset, and the next labels belong to another motion). Samples still waiting
+    at the end of a rollout wait on into the next one, as the envs do."""
+
+    def __init__(self, horizon: int):
+        self.horizon = horizon
+        self.pending: list[list] = []  # [history, cond, [labels...], open (N,) bool]
+
+    def step(
+        self, history: np.ndarray, cond: np.ndarray, label: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """This step's samples in; the samples whose chunk this label completes out."""
+        self.pending.append([history, cond, [], np.ones(len(label), bool)])
+        for p in self.pending:
+            p[2].append(np.where(p[3][:, None], label, p[2][-1]) if p[2] else label)
+        if len(self.pending[0][2]) < self.horizon:
+            return None
+        h, c, labels, _ = self.pending.pop(0)
+        return h, c, np.concatenate(labels, 1)
+
+    def episodes_ended(self, envs: np.ndarray) -> None:
+        for p in self.pending:
+            p[3][envs] = False
 
 
 def beta_at(it: int, start: float, end: float, anneal_iters: int) -> float:
@@ -129,6 +159,7 @@ class DaggerCollector:
         self.env, self.teachers, self.student = env, teachers, student
         self.latents, self.buffer, self.explicit = latents, buffer, explicit
         self.ddim_steps, self.noise = ddim_steps, noise
+        self.chunks = ChunkLabels(student.cfg.action_horizon)
         self.rng = np.random.default_rng(seed + 17)
         self.variant = (
             latents.draw(env.clip, self.rng) if latents is not None else np.zeros(env.n, np.int64)
@@ -202,7 +233,9 @@ class DaggerCollector:
                 raise NonFiniteRollout("student action", t, bad)
             use_teacher = self.rng.random(env.n) < beta
             q = np.where(use_teacher[:, None], q_teacher, action_to_q(a_student))
-            self.buffer.add(hist, cond, label)
+            done_chunks = self.chunks.step(hist, cond, label)
+            if done_chunks is not None:
+                self.buffer.add(*done_chunks)
             se += float(((a_student - label) ** 2).mean(1).sum())
             teacher_steps += int(use_teacher.sum())
             try:
@@ -210,6 +243,7 @@ class DaggerCollector:
             except NonFiniteError as e:
                 raise NonFiniteRollout(e.what, t, e.env) from None
             done = np.flatnonzero(res.terminated | res.truncated)
+            self.chunks.episodes_ended(done)
             if len(done) and self.latents is not None:
                 self.variant[done] = self.latents.draw(env.clip[done], self.rng)
             if len(done) and self.idle is not None:
@@ -258,9 +292,11 @@ def imitation_loss(
     seed: int = 0,
 ) -> dict[str, float]:
     """On a fixed set: the training loss (fixed noise draws) and the MSE of the student's
-    run-time action (DDIM from zero noise) against the teacher's labels."""
+    run-time action (DDIM from zero noise) against the teacher's labels (of the executed
+    action, the first of a chunk)."""
     student.eval()
     g = torch.Generator().manual_seed(seed)
     loss = float(student.loss(label, history, cond, generator=g))
-    act = student.sample(history, cond, torch.zeros_like(label), ddim_steps)
-    return {"loss": loss, "action_mse": float((act - label).pow(2).mean())}
+    first = label[:, :ACTION_DIM]
+    act = student.sample(history, cond, torch.zeros_like(first), ddim_steps)
+    return {"loss": loss, "action_mse": float((act - first).pow(2).mean())}

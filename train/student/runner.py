@@ -128,7 +128,7 @@ class StudentTrainer:
         self.opt = torch.optim.AdamW(
             self.student.parameters(), lr=d.lr, weight_decay=d.weight_decay
         )
-        self.buffer = ReplayBuffer(d.buffer_size, cfg.net.cond_dim)
+        self.buffer = ReplayBuffer(d.buffer_size, cfg.net.cond_dim, cfg.net.action_horizon)
         self.rng = np.random.default_rng(cfg.seed + 3)
         self.gen = torch.Generator().manual_seed(cfg.seed + 5)
         self.env = TrackingEnv(self.env_cfg, self.lib)
