@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from policies.ensemble import TemporalEnsemble, chunk_settings
 from policies.manifest import (
     DECODER_FILE,
     GENERATOR_FILE,
@@ -66,10 +67,20 @@ def _check_attr(module: torch.jit.ScriptModule, fname: str, attr: str, want: int
 
 class StudentRunner:
     """The student at control rate: copies inputs into preallocated tensors, no allocation
-    beyond the module's own, deterministic when ``noise`` is None (zeros: DDIM eta = 0)."""
+    beyond the module's own, deterministic when ``noise`` is None (zeros: DDIM eta = 0).
+
+    A student whose manifest asks for temporal ensembling (``ensemble_decay``) executes the
+    weighted mean of its last chunks' predictions (``policies.ensemble``); ``reset`` forgets
+    them, as the daemon does whenever the student starts again from rest."""
 
     def __init__(self, module: torch.jit.ScriptModule, manifest: Manifest, warmup: int = 30):
         self.module = module
+        horizon, decay = chunk_settings(manifest.student.config)
+        self.ensemble = (
+            TemporalEnsemble(1, horizon, manifest.action_dim, decay)
+            if decay is not None and horizon > 1
+            else None
+        )
         self.ddim_steps = manifest.ddim_steps
         self.table_steps = list(manifest.student.table_steps)
         self.history_dim = manifest.history_dim
@@ -83,6 +94,12 @@ class StudentRunner:
         for steps in self.table_steps:  # the profiling executor specializes on early runs
             for _ in range(warmup if steps == self.ddim_steps else 3):
                 self._run(steps)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the ensembled chunks (a no-op without ensembling)."""
+        if self.ensemble is not None:
+            self.ensemble.reset()
 
     def _load(self, history: np.ndarray, latent: np.ndarray, noise: np.ndarray | None) -> None:
         if np.shape(history) != (self.history_dim,):
@@ -103,6 +120,9 @@ class StudentRunner:
 
     def _run(self, steps: int) -> np.ndarray:
         with torch.inference_mode():
+            if self.ensemble is not None:
+                chunk = self.module.act_chunk(self._h, self._c, self._n, steps)
+                return self.ensemble(chunk.numpy())[0].astype(np.float32)
             if steps == self.ddim_steps:
                 out = self.module(self._h, self._c, self._n)
             else:

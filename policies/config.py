@@ -226,6 +226,15 @@ class StudentConfig(RgdConfig):
         "teacher's labels of the next ones along the rollout (diffusion-policy action chunks, "
         "receding horizon 1: only the first is executed). 1: the action alone.",
     )
+    ensemble_decay: float | None = Field(
+        None,
+        ge=-10.0,
+        le=10.0,
+        description="Temporal ensembling of the action chunks (needs action_horizon > 1): each "
+        "tick executes the mean of every chunk's prediction for it, one made k ticks ago "
+        "weighing exp(-decay * k) (0: the plain mean; ACT's weighting is negative). None: "
+        "the newest chunk's first action alone.",
+    )
     freq_dim: int = Field(128, ge=8, description="Sinusoidal step-embedding size.")
     train_timesteps: int = Field(100, ge=2, description="Diffusion training steps.")
     noise_schedule: Literal["cosine", "linear"] = Field("cosine", description="Betas.")
@@ -249,6 +258,8 @@ class StudentConfig(RgdConfig):
     def _check(self):
         if self.ddim_steps > self.train_timesteps:
             raise ValueError("ddim_steps cannot exceed train_timesteps")
+        if self.ensemble_decay is not None and self.action_horizon == 1:
+            raise ValueError("ensemble_decay needs action_horizon > 1 (chunks to ensemble)")
         return self
 
 

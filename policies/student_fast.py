@@ -154,7 +154,7 @@ class FastDiffusionStudent(nn.Module):
             y = F.layer_norm(h, (w,), vecs[j + 1], vecs[j], 1e-6)
             j += 2
             x = torch.addmm(torch.add(outs[k], x, alpha=cx[k]), y, w_outs[k])
-        return x if self.out_dim == self.action_dim else x[:, : self.action_dim]
+        return x
 
     def _batch(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
         w, n_mod = self.width, self.n_mod
@@ -177,14 +177,18 @@ class FastDiffusionStudent(nn.Module):
             y = torch.addcmul(m[:, j], F.layer_norm(h, (w,), None, None, 1e-6), m[:, j + 1])
             x0 = torch.matmul(y, self.w_out) + allm[k, :, n_mod:]
             x = x0 if k == steps - 1 else torch.add(x0 * c0[k], x, alpha=cx[k])
-        return x if self.out_dim == self.action_dim else x[:, : self.action_dim]
+        return x
 
-    def _run(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
+    def _chunk(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
         if steps not in self.tables:
             raise RuntimeError("DDIM step count has no table in this artifact")
         if history.shape[0] == 1:
             return self._single(history, cond, noise, steps)
         return self._batch(history, cond, noise, steps)
+
+    def _run(self, history: Tensor, cond: Tensor, noise: Tensor, steps: int) -> Tensor:
+        x = self._chunk(history, cond, noise, steps)
+        return x if self.out_dim == self.action_dim else x[:, : self.action_dim]
 
     def forward(self, history: Tensor, latent: Tensor, noise: Tensor) -> Tensor:
         return self._run(history, latent, noise, self.ddim_steps)
@@ -192,6 +196,11 @@ class FastDiffusionStudent(nn.Module):
     @torch.jit.export
     def act_steps(self, history: Tensor, latent: Tensor, noise: Tensor, steps: int) -> Tensor:
         return self._run(history, latent, noise, steps)
+
+    @torch.jit.export
+    def act_chunk(self, history: Tensor, latent: Tensor, noise: Tensor, steps: int) -> Tensor:
+        """The whole chunk [B, H * A] (temporal ensembling: ``policies.ensemble``)."""
+        return self._chunk(history, latent, noise, steps)
 
     @torch.jit.export
     def table_steps(self) -> list[int]:
@@ -221,6 +230,10 @@ class FastMLPStudent(nn.Module):
     @torch.jit.export
     def act_steps(self, history: Tensor, latent: Tensor, noise: Tensor, steps: int) -> Tensor:
         return self.forward(history, latent, noise)
+
+    @torch.jit.export
+    def act_chunk(self, history: Tensor, latent: Tensor, noise: Tensor, steps: int) -> Tensor:
+        return self.net(torch.cat([history, latent], 1))
 
     @torch.jit.export
     def table_steps(self) -> list[int]:

@@ -78,6 +78,7 @@ def tracking_cmd(
     preset: Annotated[str, typer.Option(help="Preset: quick, default or paper.")] = "default",
     seed: Annotated[int | None, typer.Option(help=_H("seed"))] = None,
     sim_seed: Annotated[int | None, typer.Option(help=_H("sim_seed"))] = None,
+    ensemble: Annotated[str | None, typer.Option(help=_H("ensemble"))] = None,
     gantry: Annotated[bool, typer.Option("--gantry", help=_H("gantry"))] = False,
     lcm_url: Annotated[str | None, typer.Option(help=_H("lcm_url"))] = None,
     log_dir: Annotated[str | None, typer.Option(help=_H("log_dir"))] = None,
@@ -94,7 +95,7 @@ def tracking_cmd(
             "clips": clips, "json_path": json_path, "video_dir": video_dir, "latents": latents,
             "autoencoder": autoencoder, "reference": reference, "retarget": retarget,
             "seed": seed, "sim_seed": sim_seed, "gantry": gantry or None, "start": start,
-            "lcm_url": lcm_url, "log_dir": log_dir}  # fmt: skip
+            "ensemble": ensemble, "lcm_url": lcm_url, "log_dir": log_dir}  # fmt: skip
     cfg = _config("eval.tracking", preset, over)
     from train.eval_tracking.runner import run_eval_tracking
 

@@ -199,7 +199,14 @@ class Controller:
         self.last_q_des: np.ndarray | None = None
         self.yaw_ref = 0.0
         self.commanding_ticks = 0
+        self._restart_student()
+
+    def _restart_student(self) -> None:
+        """The student starts from rest: an empty history, and no chunks to ensemble."""
         self.history.reset()
+        reset = getattr(self.student, "reset", None)
+        if reset is not None:
+            reset()
 
     # ------------------------------------------------------------------ transitions
     def _go(self, new: Mode, reason: str) -> None:
@@ -393,7 +400,7 @@ class Controller:
         if not (self._idle_policy and self.mode == Mode.EXECUTE):
             # the student (re)starts from rest; one that keeps running keeps its inputs
             # continuous, as it never saw a jump in its history or last action in training
-            self.history.reset()
+            self._restart_student()
             self.last_action = np.zeros(ACTION_DIM, np.float32)
             if self.last_state is not None:
                 self.yaw_ref = heading(self.last_state.imu_quat)

@@ -112,3 +112,31 @@ def test_idle_waits_for_the_generator_in_both_modes():
         ctrl.on_tokens(None, IDLE_LATENT, True, sim.time)
         _run(sim, ctrl, 1.0)
         assert ctrl.mode == Mode.IDLE
+
+
+class CountsResets(SitsOnIdle):
+    def __init__(self):
+        super().__init__()
+        self.resets = 0
+
+    def reset(self):
+        self.resets += 1
+
+
+def test_the_student_forgets_its_chunks_whenever_it_starts_again_from_rest():
+    """An action-chunk student's ensemble (``StudentRunner.reset``) is cleared with the
+    history: when the stand holder takes over after a motion, the next motion's first chunk
+    must not average with the last one's."""
+    sim = G1Sim(G1SimConfig(latency_ms=(20.0, 20.0)))
+    cfg = ServeConfig(stand_min_s=0.5, stand_settle_s=0.2, idle_control="stand", settle_max_s=0.0)
+    student = CountsResets()
+    ctrl = Controller(student, SPEC, cfg, sim, Events())
+    ctrl.on_tokens(None, IDLE_LATENT, True, sim.time)
+    _run(sim, ctrl, 3.0, until=lambda: ctrl.mode == Mode.IDLE)
+    before = student.resets
+    assert before >= 1
+    ctrl.on_tokens(Prompt("m", "wave", 0.5, 0, sim.time), MOTION_LATENT, True, sim.time)
+    _run(sim, ctrl, 0.2)
+    assert student.calls > 0 and student.resets == before  # a running motion keeps its chunks
+    _run(sim, ctrl, 2.0, until=lambda: ctrl.mode != Mode.EXECUTE)
+    assert ctrl.mode == Mode.IDLE and student.resets == before + 1

@@ -126,14 +126,16 @@ def test_family_weights_must_name_the_students_families(
     assert env["termination"]["schedule"] == "fixed"  # the student's env, not the teacher's
 
 
-def test_an_action_chunk_student_learns_through_the_same_loop(student_data, autoencoder_run,
-                                                               teacher_file, tmp_path):  # fmt: skip
+@pytest.mark.parametrize("decay", [None, 0.5])
+def test_an_action_chunk_student_learns_through_the_same_loop(decay, student_data,
+                                                               autoencoder_run, teacher_file,
+                                                               tmp_path):  # fmt: skip
     from train.student.runner import StudentTrainer
 
     cfg = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "c",
                                iterations=4, export=False,
-                               net={"action_horizon": 3, "width": 64, "depth": 2,
-                                    "cond_width": 64, "freq_dim": 32})  # fmt: skip
+                               net={"action_horizon": 3, "ensemble_decay": decay, "width": 64,
+                                    "depth": 2, "cond_width": 64, "freq_dim": 32})  # fmt: skip
     run_train_student(cfg)
     rows = _rows(tmp_path / "c")
     assert rows[-1]["loss/probe_action_mse"] < 0.5 * rows[0]["loss/probe_action_mse_initial"]
@@ -143,4 +145,5 @@ def test_an_action_chunk_student_learns_through_the_same_loop(student_data, auto
     tr = StudentTrainer(cfg.model_copy(update={"out": str(tmp_path / "d")}))
     tr.iterate()
     assert tr.buffer.label.shape[1] == 69
+    assert (tr.collector.ensemble is None) == (decay is None)  # rollouts act as serve will
     tr.close()

@@ -61,6 +61,12 @@ class EvalTrackingConfig(RgdConfig):
         "apart from the generation seed; default: --seed. Other values show which clips sit "
         "at the edge, as the live draws through LCM do.",
     )
+    ensemble: float | Literal["manifest", "off"] = Field(
+        "manifest",
+        description="In-process: temporal ensembling of an action-chunk student's chunks: "
+        "manifest (what rgd serve runs), off (each chunk's first action), or a decay (a "
+        "chunk made k ticks ago weighs exp(-decay * k)).",
+    )
     max_envs: int = Field(64, ge=1, le=4096, description="In-process: envs per wave.")
     lcm_url: str = Field(DEFAULT_LCM_URL, description="LCM URL (through-LCM).")
     gantry: bool = Field(False, description="Through-LCM: hang the robot on the gantry.")
@@ -77,6 +83,10 @@ class EvalTrackingConfig(RgdConfig):
             raise ValueError("--start applies in-process; through LCM every motion starts standing")
         if self.sim_seed is not None and self.through_lcm:
             raise ValueError("--sim-seed applies in-process; through LCM rgd sim draws live")
+        if self.ensemble != "manifest" and self.through_lcm:
+            raise ValueError(
+                "--ensemble applies in-process; through LCM rgd serve runs the manifest's"
+            )
         return self
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from policies.ensemble import TemporalEnsemble, chunk_settings
 from policies.observation import ACTION_DIM, REFERENCE_DIM
 from train.envs.config import TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary
@@ -30,14 +31,23 @@ def artifact_act(
     latents: ClipLatents | None,
     references: list[np.ndarray] | None = None,
     steps: int | None = None,
+    ensemble: float | str = "manifest",
 ) -> Act:
     """Joint targets of the artifact's student for every env (zero DDIM noise).
 
     An explicit-reference student sees the env's reference target of its clip, or, with
     ``references`` (one (T, 69) array per clip, ``rgd.daemon.pipeline``), the row of the
     pipeline's own reference at the env's frame (held at its last row). ``steps``: DDIM
-    steps other than the manifest's (one of the student's ``table_steps``)."""
+    steps other than the manifest's (one of the student's ``table_steps``). ``ensemble``: an
+    action-chunk student's temporal ensembling, as the manifest says, "off" or a decay; each
+    new env (a wave of clips) starts without chunks, as the daemon does from rest."""
     module = art.student.module
+    horizon, decay = chunk_settings(art.manifest.student.config)
+    if ensemble != "manifest":
+        decay = None if ensemble == "off" else float(ensemble)
+    if decay is not None and horizon == 1:
+        raise ValueError("temporal ensembling needs a student with an action_horizon above 1")
+    held: dict = {}  # the env the chunks belong to, and its ensemble
     explicit = art.manifest.student.condition == "reference"
     home = np.asarray(art.manifest.home_q)
     scale = float(art.manifest.action_scale)
@@ -56,10 +66,21 @@ def artifact_act(
             cond = latents.tokens(env.clip, np.zeros(env.n, np.int64), env.frame)
         c, n = torch.from_numpy(cond), torch.zeros(env.n, ACTION_DIM)
         with torch.inference_mode():
-            a = module(hist, c, n) if steps is None else module.act_steps(hist, c, n, steps)
-        return home + scale * a.double().numpy()
+            if decay is not None:
+                k = art.manifest.ddim_steps if steps is None else steps
+                a = _ensembled(held, env, module.act_chunk(hist, c, n, k), horizon, decay)
+            else:
+                a = module(hist, c, n) if steps is None else module.act_steps(hist, c, n, steps)
+                a = a.double().numpy()
+        return home + scale * a
 
     return act
+
+
+def _ensembled(held: dict, env, chunk: torch.Tensor, horizon: int, decay: float) -> np.ndarray:
+    if held.get("env") is not env:
+        held["env"], held["ens"] = env, TemporalEnsemble(env.n, horizon, ACTION_DIM, decay)
+    return held["ens"](chunk.double().numpy())
 
 
 def clip_latents(art, motions, cfg, data: str) -> ClipLatents | None:
@@ -101,6 +122,6 @@ def run_inprocess(
         seed=cfg.seed if cfg.sim_seed is None else cfg.sim_seed,
         start_pose="stand" if stand else "reference",
     )
-    act = artifact_act(art, latents, refs, steps)
+    act = artifact_act(art, latents, refs, steps, cfg.ensemble)
     rec = record_clips(act, lib, env_cfg, list(range(lib.num_clips)), cfg.max_envs)
     return {c: align_reference(r) for c, r in rec.items()} if stand else rec

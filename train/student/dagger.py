@@ -31,6 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from policies.ensemble import TemporalEnsemble
 from policies.observation import ACTION_DIM, HISTORY_DIM, REFERENCE_DIM, action_to_q, q_to_action
 from policies.student_fast import fast_student
 from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
@@ -160,6 +161,12 @@ class DaggerCollector:
         self.latents, self.buffer, self.explicit = latents, buffer, explicit
         self.ddim_steps, self.noise = ddim_steps, noise
         self.chunks = ChunkLabels(student.cfg.action_horizon)
+        decay = student.cfg.ensemble_decay  # the rollouts act as the artifact will
+        self.ensemble = (
+            None
+            if decay is None
+            else TemporalEnsemble(env.n, student.cfg.action_horizon, ACTION_DIM, decay)
+        )
         self.rng = np.random.default_rng(seed + 17)
         self.variant = (
             latents.draw(env.clip, self.rng) if latents is not None else np.zeros(env.n, np.int64)
@@ -206,8 +213,12 @@ class DaggerCollector:
             if self.noise == "gaussian"
             else torch.zeros(n, ACTION_DIM)
         )
-        a = self._runtime(torch.from_numpy(history), torch.from_numpy(cond), noise)
-        return a.double().numpy()
+        h, c = torch.from_numpy(history), torch.from_numpy(cond)
+        if self.ensemble is not None:
+            return self.ensemble(
+                self._runtime.act_chunk(h, c, noise, self.ddim_steps).double().numpy()
+            )
+        return self._runtime(h, c, noise).double().numpy()
 
     def collect(self, steps: int, beta: float) -> RolloutStats:
         import time
@@ -244,6 +255,8 @@ class DaggerCollector:
                 raise NonFiniteRollout(e.what, t, e.env) from None
             done = np.flatnonzero(res.terminated | res.truncated)
             self.chunks.episodes_ended(done)
+            if self.ensemble is not None:
+                self.ensemble.reset(done)
             if len(done) and self.latents is not None:
                 self.variant[done] = self.latents.draw(env.clip[done], self.rng)
             if len(done) and self.idle is not None:
