@@ -30,6 +30,12 @@ class TemporalEnsemble:
         """Forget the chunks of ``envs`` (all by default): a new episode or a stopped policy."""
         self.valid[:, envs] = False
 
+    def state_dict(self) -> dict[str, np.ndarray]:
+        return {"chunks": self.chunks.copy(), "valid": self.valid.copy()}
+
+    def load_state_dict(self, st: dict[str, np.ndarray]) -> None:
+        self.chunks, self.valid = st["chunks"].copy(), st["valid"].copy()
+
     def __call__(self, chunk: np.ndarray) -> np.ndarray:
         """``chunk`` (N, H * A), this tick's predictions; the (N, A) actions to execute."""
         self.chunks = np.roll(self.chunks, 1, axis=0)

@@ -53,8 +53,10 @@ def test_baselines_through_the_same_loop(kind, student_data, autoencoder_run, te
     assert blob["latent_sources"] == (["reference"] if kind == "explicit" else ["encode"])
 
 
-def test_resume_continues_exactly(student_data, autoencoder_run, teacher_file, tmp_path):
-    kw = {"export": False, "save_every": 2}
+@pytest.mark.parametrize("net", [None, {"action_horizon": 3, "ensemble_decay": 0.5}])
+def test_resume_continues_exactly(net, student_data, autoencoder_run, teacher_file, tmp_path):
+    # with chunks, the samples still waiting for labels and the held chunks resume too
+    kw = {"export": False, "save_every": 2, **({"net": net} if net else {})}
     full = quick_student_config(student_data, teacher_file, autoencoder_run, tmp_path / "a",
                                 iterations=4, **kw)  # fmt: skip
     run_train_student(full)
@@ -70,6 +72,7 @@ def test_resume_continues_exactly(student_data, autoencoder_run, teacher_file, t
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0, msg=k)
     assert [r["iteration"] for r in _rows(tmp_path / "b")] == [1, 2, 3, 4]
+    assert _rows(tmp_path / "a")[-1]["buffer/size"] == _rows(tmp_path / "b")[-1]["buffer/size"]
     with pytest.raises(FileNotFoundError, match="no checkpoint"):
         run_train_student(part.model_copy(update={"out": str(tmp_path / "c")}), resume=True)
 

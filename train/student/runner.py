@@ -257,6 +257,7 @@ class StudentTrainer:
             "buffer": self.buffer.state_dict(), "probe": self.probe,
             "env": self.env.state_dict(), "variant": c.variant.copy(),
             "collector_rng": c.rng.bit_generator.state, "rng": self.rng.bit_generator.state,
+            "chunks": c.chunks.pending, "ensemble": c.ensemble and c.ensemble.state_dict(),
             "gen": self.gen.get_state(), "torch_rng": torch.get_rng_state(),
             "config": self.cfg.model_dump(mode="json"), "layout": layout_manifest(),
             "teacher_sha256": self.teacher_sha256,
@@ -285,6 +286,9 @@ class StudentTrainer:
         self.env.load_state_dict(st["env"])
         self.collector.variant[:] = st["variant"]
         self.collector.rng.bit_generator.state = st["collector_rng"]
+        self.collector.chunks.pending = st.get("chunks", [])  # samples waiting for labels
+        if self.collector.ensemble is not None and st.get("ensemble") is not None:
+            self.collector.ensemble.load_state_dict(st["ensemble"])
         self.rng.bit_generator.state = st["rng"]
         self.gen.set_state(st["gen"])
         torch.set_rng_state(st["torch_rng"])
