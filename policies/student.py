@@ -170,7 +170,7 @@ def pad_noise(noise: Tensor, out_dim: int) -> Tensor:
     """``noise`` for the executed action, zeros (DDIM's default start) for the later ones."""
     if noise.shape[1] == out_dim:
         return noise
-    return torch.cat([noise, noise.new_zeros(noise.shape[0], out_dim - noise.shape[1])], 1)
+    return torch.cat([noise, noise.new_zeros([noise.shape[0], out_dim - noise.shape[1]])], 1)
 
 
 def build_student(cfg: StudentConfig) -> nn.Module:

@@ -22,7 +22,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from policies.diffusion import ddim_timesteps, ddim_x0_coefficients
-from policies.student import DiffusionStudent, MLPStudent
+from policies.student import DiffusionStudent, MLPStudent, pad_noise
 
 TABLE_STEPS = (1, 2, 5, 10)
 
@@ -162,9 +162,7 @@ class FastDiffusionStudent(nn.Module):
         allm = self._tick(history, cond).unsqueeze(0) + self.tables[steps].unsqueeze(1)
         mods = allm[:, :, :n_mod].reshape(steps, b, self.n_vec, w)
         cx, c0 = self.coefs[steps][0], self.coefs[steps][1]
-        x = noise
-        if self.out_dim != self.action_dim:
-            x = torch.cat([noise, noise.new_zeros(b, self.out_dim - self.action_dim)], 1)
+        x = pad_noise(noise, self.out_dim)
         for k in range(steps):
             m = mods[k]
             h = torch.matmul(x, self.w_x) + self.b_x
