@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from policies.ensemble import TemporalEnsemble, chunk_settings
+from policies.ensemble import chunk_settings, ensembled_act, make_ensemble
 from policies.manifest import (
     DECODER_FILE,
     GENERATOR_FILE,
@@ -76,11 +76,7 @@ class StudentRunner:
     def __init__(self, module: torch.jit.ScriptModule, manifest: Manifest, warmup: int = 30):
         self.module = module
         horizon, decay = chunk_settings(manifest.student.config)
-        self.ensemble = (
-            TemporalEnsemble(1, horizon, manifest.action_dim, decay)
-            if decay is not None and horizon > 1
-            else None
-        )
+        self.ensemble = make_ensemble(1, horizon, manifest.action_dim, decay)
         self.ddim_steps = manifest.ddim_steps
         self.table_steps = list(manifest.student.table_steps)
         self.history_dim = manifest.history_dim
@@ -121,8 +117,8 @@ class StudentRunner:
     def _run(self, steps: int) -> np.ndarray:
         with torch.inference_mode():
             if self.ensemble is not None:
-                chunk = self.module.act_chunk(self._h, self._c, self._n, steps)
-                return self.ensemble(chunk.numpy())[0].astype(np.float32)
+                a = ensembled_act(self.module, self.ensemble, self._h, self._c, self._n, steps)
+                return a[0].astype(np.float32)
             if steps == self.ddim_steps:
                 out = self.module(self._h, self._c, self._n)
             else:

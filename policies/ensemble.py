@@ -48,6 +48,24 @@ class TemporalEnsemble:
         return (w[..., None] * now).sum(0) / w.sum(0)[:, None]
 
 
+def make_ensemble(
+    num_envs: int, horizon: int, action_dim: int, decay: float | None
+) -> TemporalEnsemble | None:
+    """The ensemble a student with this ``horizon`` and ``decay`` executes through; None for
+    a student that executes each tick's own first action."""
+    if decay is None or horizon == 1:
+        return None
+    return TemporalEnsemble(num_envs, horizon, action_dim, decay)
+
+
+def ensembled_act(
+    module: Any, ensemble: TemporalEnsemble, history: Any, cond: Any, noise: Any, steps: int
+) -> np.ndarray:
+    """One tick of an ensembling student (an exported or fast module with ``act_chunk``):
+    its chunk through ``ensemble``, the (N, A) float64 actions to execute."""
+    return ensemble(module.act_chunk(history, cond, noise, steps).double().numpy())
+
+
 def chunk_settings(student_config: dict[str, Any]) -> tuple[int, float | None]:
     """(action_horizon, ensemble_decay) of a manifest's ``student.config``; artifacts from
     before action chunks have neither: one action, no ensembling."""

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from policies.ensemble import TemporalEnsemble, chunk_settings
+from policies.ensemble import chunk_settings, ensembled_act, make_ensemble
 from policies.observation import ACTION_DIM, REFERENCE_DIM
 from train.envs.config import TrackingEnvConfig
 from train.envs.motion_lib import MotionLibrary
@@ -68,19 +68,15 @@ def artifact_act(
         with torch.inference_mode():
             if decay is not None:
                 k = art.manifest.ddim_steps if steps is None else steps
-                a = _ensembled(held, env, module.act_chunk(hist, c, n, k), horizon, decay)
+                if held.get("env") is not env:  # a new wave of clips starts without chunks
+                    held["env"], held["ens"] = env, make_ensemble(env.n, horizon, ACTION_DIM, decay)
+                a = ensembled_act(module, held["ens"], hist, c, n, k)
             else:
                 a = module(hist, c, n) if steps is None else module.act_steps(hist, c, n, steps)
                 a = a.double().numpy()
         return home + scale * a
 
     return act
-
-
-def _ensembled(held: dict, env, chunk: torch.Tensor, horizon: int, decay: float) -> np.ndarray:
-    if held.get("env") is not env:
-        held["env"], held["ens"] = env, TemporalEnsemble(env.n, horizon, ACTION_DIM, decay)
-    return held["ens"](chunk.double().numpy())
 
 
 def clip_latents(art, motions, cfg, data: str) -> ClipLatents | None:

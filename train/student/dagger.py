@@ -31,7 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from policies.ensemble import TemporalEnsemble
+from policies.ensemble import ensembled_act, make_ensemble
 from policies.observation import ACTION_DIM, HISTORY_DIM, REFERENCE_DIM, action_to_q, q_to_action
 from policies.student_fast import fast_student
 from train.envs.tracking_env import NonFiniteError, TrackingEnv, first_bad
@@ -162,11 +162,7 @@ class DaggerCollector:
         self.ddim_steps, self.noise = ddim_steps, noise
         self.chunks = ChunkLabels(student.cfg.action_horizon)
         decay = student.cfg.ensemble_decay  # the rollouts act as the artifact will
-        self.ensemble = (
-            None
-            if decay is None
-            else TemporalEnsemble(env.n, student.cfg.action_horizon, ACTION_DIM, decay)
-        )
+        self.ensemble = make_ensemble(env.n, student.cfg.action_horizon, ACTION_DIM, decay)
         self.rng = np.random.default_rng(seed + 17)
         self.variant = (
             latents.draw(env.clip, self.rng) if latents is not None else np.zeros(env.n, np.int64)
@@ -215,9 +211,7 @@ class DaggerCollector:
         )
         h, c = torch.from_numpy(history), torch.from_numpy(cond)
         if self.ensemble is not None:
-            return self.ensemble(
-                self._runtime.act_chunk(h, c, noise, self.ddim_steps).double().numpy()
-            )
+            return ensembled_act(self._runtime, self.ensemble, h, c, noise, self.ddim_steps)
         return self._runtime(h, c, noise).double().numpy()
 
     def collect(self, steps: int, beta: float) -> RolloutStats:
